@@ -1,0 +1,100 @@
+"""
+Field D* against scipy's 8-connected Dijkstra, and batched planning throughput.
+
+Usage: python bench/planner.py [--repeats 15] [--batch 16000] [--out bench/results/planner.json]
+
+On the same random maps (costs uniform in 1..10, corner (0, 0) to the opposite
+corner) it times, one core each: Field D* (search + extraction + exact path
+cost) and ``scipy.sparse.csgraph.dijkstra`` on the 8-connected corner graph
+including the graph's construction; then plans per second of the batched
+planner on all cores for ``--batch`` problems on 64x64 maps. Medians of
+``--repeats`` runs; the machine is shared, so compare the ratio column.
+"""
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import sys
+import time
+
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), '..'))
+
+from deep_learch_ros.planning import plan, plan_many  # noqa: E402
+from deep_learch_ros.planning.grid_graph import corner_graph  # noqa: E402
+import numba  # noqa: E402
+import numpy as np  # noqa: E402
+from scipy.sparse.csgraph import dijkstra  # noqa: E402
+
+
+def _median_seconds(fn, repeats):
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--repeats', type=int, default=15)
+    parser.add_argument('--batch', type=int, default=16000)
+    parser.add_argument('--seed', type=int, default=0)
+    parser.add_argument('--out', default=os.path.join(os.path.dirname(__file__), 'results',
+                                                      'planner.json'))
+    args = parser.parse_args(argv)
+    rng = np.random.default_rng(args.seed)
+
+    # Compile outside the timings.
+    plan(np.ones((4, 4)), (0, 0), (4, 4))
+    plan_many(np.ones((2, 4, 4)), [(0, 0), (0, 0)], [(4, 4), (4, 4)])
+
+    rows = []
+    numba.set_num_threads(1)
+    for size in (64, 128, 256):
+        cost = rng.uniform(1.0, 10.0, (size, size))
+        goal = (size, size)
+        fdstar = _median_seconds(lambda: plan(cost, (0, 0), goal), args.repeats)
+
+        def scipy_dijkstra():
+            graph = corner_graph(cost)
+            dijkstra(graph, directed=False, indices=size * (size + 1) + size)
+
+        scipy_t = _median_seconds(scipy_dijkstra, args.repeats)
+        nodes = (size + 1) ** 2
+        rows.append({'size': size, 'nodes': nodes, 'field_dstar_ms': fdstar * 1e3,
+                     'scipy_dijkstra_ms': scipy_t * 1e3,
+                     'field_dstar_ns_per_node': fdstar / nodes * 1e9,
+                     'ratio_field_dstar_over_scipy': fdstar / scipy_t})
+    numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
+
+    costs = rng.uniform(1.0, 10.0, (args.batch, 64, 64))
+    starts = np.zeros((args.batch, 2))
+    goals = np.full((args.batch, 2), 64.0)
+    t0 = time.perf_counter()
+    result = plan_many(costs, starts, goals)
+    batch_s = time.perf_counter() - t0
+    assert (result.status == 0).all()
+
+    print(f'{"size":>6} {"Field D* ms":>12} {"scipy ms":>10} {"ns/node":>8} {"ratio":>6}')
+    for r in rows:
+        print(f'{r["size"]:>6} {r["field_dstar_ms"]:>12.2f} {r["scipy_dijkstra_ms"]:>10.2f} '
+              f'{r["field_dstar_ns_per_node"]:>8.0f} {r["ratio_field_dstar_over_scipy"]:>6.2f}')
+    threads = numba.config.NUMBA_NUM_THREADS
+    print(f'batched: {args.batch} plans on 64x64 in {batch_s:.2f} s on {threads} threads '
+          f'= {args.batch / batch_s:.0f} plans/s')
+    report = {'single_core': rows,
+              'batch': {'problems': args.batch, 'size': 64, 'seconds': batch_s,
+                        'plans_per_second': args.batch / batch_s, 'threads': threads},
+              'repeats': args.repeats, 'machine': platform.platform(),
+              'cpus': os.cpu_count()}
+    os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
+    with open(args.out, 'w') as f:
+        json.dump(report, f, indent=2)
+    print(f'wrote {args.out}')
+
+
+if __name__ == '__main__':
+    main()

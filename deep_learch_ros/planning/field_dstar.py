@@ -1,0 +1,753 @@
+"""
+Field D* (Ferguson & Stentz, 2006) on a grid of per-cell costs.
+
+Conventions
+-----------
+* Grid coordinates are continuous: ``x`` is the column, ``y`` the row. Cell
+  ``(r, c)`` covers ``x in [c, c+1]``, ``y in [r, r+1]``. The search's nodes
+  are the cell corners, node ``(i, j)`` at ``(x, y) = (j, i)``; an ``H x W``
+  map has ``(H + 1) x (W + 1)`` nodes.
+* Costs are positive floats per unit length; ``inf`` is an obstacle. Moving
+  through a cell costs its cost times the length inside it; moving along the
+  edge between two cells costs the cheaper of them.
+* Start and goal are *connected exactly*, not snapped: any point of
+  ``[0, W] x [0, H]`` that touches at least one free cell. The goal seeds the
+  corners of the cells around it with the exact straight-line cost to it; the
+  path leaves the start through the edges of the cells around the start.
+
+The search
+----------
+A Dijkstra search from the goal over the nodes. A node's value comes from the
+interpolated ComputeCost of the paper for each of its 8 consecutive neighbour
+pairs ``(s1, s2)`` (``s1`` along an axis, ``s2`` diagonal, ``c`` the cell
+they span, ``b`` the cell across the edge ``s-s1``): the path may cross ``c``
+to any point of the edge ``s1-s2``, whose value is linear between ``g(s1)``
+and ``g(s2)``, or run along ``s-s1`` for a while before cutting to ``s2``.
+Beyond the paper we also keep the plain 8-connected moves (``min(c, b) +
+g(s1)`` and ``sqrt(2) c + g(s2)``) as candidates, so a value is never worse
+than the 8-connected grid's; the paper's case analysis can miss the axis move
+when ``b < g(s1) - g(s2) < c``. Values use only expanded nodes, as in D* Lite.
+
+Path extraction
+---------------
+From the start, repeatedly move to the point that minimises step cost plus
+interpolated value: at a node, the ComputeCost choice (which may end on an
+edge ``s1-s2`` or run along an edge and then cut to ``s2``); at a point on an
+edge or inside a cell, the best point of each edge of the cells it touches
+(closed form: the stationary point of ``c |p - q(t)| + g(t)`` on the edge)
+and the edge's own endpoints. Whenever the goal lies in a cell the point
+touches, going straight to it is a candidate too. The vertices lie on cell
+edges; the returned cost is the exact :func:`path_cost` of the polyline.
+"""
+
+from dataclasses import dataclass
+import math
+
+import numba
+import numpy as np
+
+from .errors import (InvalidCostMapError, NoPathError, PointInObstacleError,
+                     PointOutsideMapError)
+from .geometry import pad_cost, polyline_cost, segment_cost
+
+SQRT2 = math.sqrt(2.0)
+_SNAP = 1e-9
+# Points within this many cells of the goal (each axis) may go straight to it:
+# the search seeds those nodes with that segment's exact cost.
+SEED_RADIUS = 4
+
+# Status codes of the compiled planner.
+OK = 0
+NO_PATH = 1
+EXTRACTION_FAILED = 2
+BUFFER_FULL = 3
+
+# Neighbour directions (di, dj) = (row step, column step), counter-clockwise
+# from +x: E, NE, N, NW, W, SW, S, SE.
+_DIRS = np.array([(0, 1), (1, 1), (1, 0), (1, -1),
+                  (0, -1), (-1, -1), (-1, 0), (-1, 1)], dtype=np.int64)
+# Pair k: axis neighbour _DIRS[_PAIR_AXIS[k]], diagonal _DIRS[_PAIR_DIAG[k]].
+# Direction m belongs to pairs (m - 1) % 8 and m.
+_PAIR_AXIS = np.array([0, 2, 2, 4, 4, 6, 6, 0], dtype=np.int64)
+_PAIR_DIAG = np.array([1, 1, 3, 3, 5, 5, 7, 7], dtype=np.int64)
+
+
+def _pair_tables():
+    """
+    Offsets of each pair's nodes and cells, relative to node (i, j).
+
+    Returns [8, 2] arrays of (di, dj) for s1, s2, and of (dr, dc) for the cell
+    ``c`` spanned by s, s1, s2 and the cell ``b`` across the edge s-s1.
+    """
+    s1 = _DIRS[_PAIR_AXIS]
+    s2 = _DIRS[_PAIR_DIAG]
+    cell_c = np.minimum(s2, 0)
+    cell_b = cell_c.copy()
+    horizontal = s1[:, 0] == 0
+    cell_b[horizontal, 0] = np.minimum(-s2[horizontal, 0], 0)
+    cell_b[~horizontal, 1] = np.minimum(-s2[~horizontal, 1], 0)
+    return s1, s2, cell_c, cell_b
+
+
+_S1, _S2, _CELL_C, _CELL_B = _pair_tables()
+
+
+@numba.njit(cache=True, nogil=True)
+def compute_cost(g1, g2, c, b):
+    """
+    Best value of node s through the pair (s1, s2).
+
+    ``g1``, ``g2``: values of the axis and diagonal neighbours; ``c``: cost of
+    the cell spanned by s, s1, s2; ``b``: the cell across the edge s-s1.
+    Returns ``(value, kind, t)``: kind 1 along s-s1 to s1; 2 diagonal to s2;
+    3 straight to the point ``s1 + t (s2 - s1)``; 4 along s-s1 for length
+    ``t`` then straight to s2. ``kind`` 0 and ``inf`` when nothing is reachable.
+    """
+    best = np.inf
+    kind = 0
+    t = 0.0
+    edge = min(c, b)
+    if edge < np.inf and g1 < np.inf:
+        best = edge + g1
+        kind = 1
+    if c < np.inf and g2 < np.inf:
+        v = c * SQRT2 + g2
+        if v < best:
+            best = v
+            kind = 2
+        if g1 > g2:
+            f = g1 - g2
+            if f <= b:
+                if c > f:
+                    y = min(f / math.sqrt(c * c - f * f), 1.0)
+                    v = c * math.sqrt(1.0 + y * y) + f * (1.0 - y) + g2
+                    if v < best:
+                        best = v
+                        kind = 3
+                        t = y
+            elif c > b:
+                x = 1.0 - min(b / math.sqrt(c * c - b * b), 1.0)
+                v = c * math.sqrt(1.0 + (1.0 - x) * (1.0 - x)) + b * x + g2
+                if v < best:
+                    best = v
+                    kind = 4
+                    t = x
+    return best, kind, t
+
+
+# ----------------------------------------------------- lazy binary min-heap
+# Entries (key, node); a node improved again is pushed again and its stale
+# entries are skipped when popped. (An indexed decrease-key heap measured
+# slower here: its indirect key reads cost more than the extra pops.)
+@numba.njit(cache=True, nogil=True)
+def _heap_push(keys, items, size, key, item):
+    i = size
+    while i > 0:
+        parent = (i - 1) >> 1
+        if keys[parent] <= key:
+            break
+        keys[i] = keys[parent]
+        items[i] = items[parent]
+        i = parent
+    keys[i] = key
+    items[i] = item
+    return size + 1
+
+
+@numba.njit(cache=True, nogil=True)
+def _heap_pop(keys, items, size):
+    """Remove the smallest entry; returns (key, item, new size)."""
+    top_key = keys[0]
+    top_item = items[0]
+    size -= 1
+    key = keys[size]
+    item = items[size]
+    i = 0
+    while True:
+        child = 2 * i + 1
+        if child >= size:
+            break
+        if child + 1 < size and keys[child + 1] < keys[child]:
+            child += 1
+        if keys[child] >= key:
+            break
+        keys[i] = keys[child]
+        items[i] = items[child]
+        i = child
+    keys[i] = key
+    items[i] = item
+    return top_key, top_item, size
+
+
+# ---------------------------------------------------------------- the search
+@numba.njit(cache=True, nogil=True)
+def _touching_range(v, n):
+    """Cells along one axis (n of them) whose closure holds coordinate v."""
+    f = int(math.floor(v))
+    if v == f:
+        return max(f - 1, 0), min(f, n - 1)
+    return f, f
+
+
+@numba.njit(cache=True, nogil=True)
+def _touching_cells(x, y, h, w):
+    """Cells whose closure holds (x, y): (r0, r1, c0, c1), inclusive ranges."""
+    r0, r1 = _touching_range(y, h)
+    c0, c1 = _touching_range(x, w)
+    return r0, r1, c0, c1
+
+
+@numba.njit(cache=True, nogil=True)
+def new_workspace(h, w):
+    """Arrays one search on an [H, W] map needs; reuse them across searches."""
+    n_nodes = (h + 3) * (w + 3)
+    # Each node is pushed at most once per neighbour's expansion, plus seeds.
+    cap = 9 * n_nodes + 16
+    return (np.empty(n_nodes), np.empty(n_nodes), np.empty(n_nodes, dtype=np.bool_),
+            np.empty(cap), np.empty(cap, dtype=np.int64))
+
+
+@numba.njit(cache=True, nogil=True)
+def search_values(padded, gx, gy):
+    """
+    Field D* values of every node for the goal (gx, gy).
+
+    ``padded`` is the [H + 2, W + 2] cost map of :func:`pad_cost`. Returns the
+    node values as a padded [H + 3, W + 3] array (node (i, j) at [i + 1, j + 1],
+    ``inf`` where the goal cannot be reached and on the padding).
+    """
+    work = new_workspace(padded.shape[0] - 2, padded.shape[1] - 2)
+    return search_into(padded, gx, gy, work).reshape(padded.shape[0] + 1, padded.shape[1] + 1)
+
+
+@numba.njit(cache=True, nogil=True)
+def search_into(padded, gx, gy, work):
+    """
+    :func:`search_values` in the arrays of ``work`` (:func:`new_workspace`).
+
+    Returns the flat values [(H + 3) * (W + 3)], a view of ``work`` that the
+    next search overwrites.
+    """
+    h = padded.shape[0] - 2
+    w = padded.shape[1] - 2
+    nw = w + 3
+    cw = w + 2
+    pf = padded.ravel()
+    key, value, closed, heap_keys, heap_items = work
+    key[:] = np.inf
+    value[:] = np.inf
+    closed[:] = False
+    for i in range(h + 3):
+        closed[i * nw] = True
+        closed[i * nw + nw - 1] = True
+    for j in range(nw):
+        closed[j] = True
+        closed[(h + 2) * nw + j] = True
+
+    # Flat offsets: node neighbours by direction, and per pair its nodes/cells.
+    dir_off = np.empty(8, dtype=np.int64)
+    for m in range(8):
+        dir_off[m] = _DIRS[m, 0] * nw + _DIRS[m, 1]
+    s1_off = np.empty(8, dtype=np.int64)
+    s2_off = np.empty(8, dtype=np.int64)
+    c_off = np.empty(8, dtype=np.int64)
+    b_off = np.empty(8, dtype=np.int64)
+    for k in range(8):
+        s1_off[k] = _S1[k, 0] * nw + _S1[k, 1]
+        s2_off[k] = _S2[k, 0] * nw + _S2[k, 1]
+        c_off[k] = _CELL_C[k, 0] * cw + _CELL_C[k, 1]
+        b_off[k] = _CELL_B[k, 0] * cw + _CELL_B[k, 1]
+
+    size = 0
+
+    # Seed the nodes around the goal with the straight segment's exact cost.
+    for i in range(max(int(math.ceil(gy - SEED_RADIUS)), 0), min(int(gy + SEED_RADIUS), h) + 1):
+        for j in range(max(int(math.ceil(gx - SEED_RADIUS)), 0),
+                       min(int(gx + SEED_RADIUS), w) + 1):
+            v = segment_cost(padded, float(j), float(i), gx, gy)
+            node = (i + 1) * nw + (j + 1)
+            if v < key[node]:
+                key[node] = v
+                size = _heap_push(heap_keys, heap_items, size, v, node)
+
+    while size > 0:
+        k_top, node, size = _heap_pop(heap_keys, heap_items, size)
+        if closed[node] or k_top > key[node]:
+            continue
+        closed[node] = True
+        value[node] = k_top
+        ni = node // nw
+        nj = node - ni * nw
+        for m in range(8):
+            s = node - dir_off[m]
+            if closed[s]:
+                continue
+            # Node s at padded (I, J); its cell (i + dr, j + dc) is padded
+            # cell (I + dr, J + dc), i.e. flat I * cw + J + offset.
+            base = (ni - _DIRS[m, 0]) * cw + (nj - _DIRS[m, 1])
+            best = key[s]
+            for q in range(2):
+                k = (m + 7) % 8 if q == 0 else m
+                g1 = value[s + s1_off[k]]
+                g2 = value[s + s2_off[k]]
+                c = pf[base + c_off[k]]
+                b = pf[base + b_off[k]]
+                # Every move of the pair costs at least min(c, b) beyond
+                # min(g1, g2): skip the pair when that cannot beat the key.
+                if min(g1, g2) + min(c, b) >= best:
+                    continue
+                v, _, _ = compute_cost(g1, g2, c, b)
+                if v < best:
+                    best = v
+            if best < key[s]:
+                key[s] = best
+                size = _heap_push(heap_keys, heap_items, size, best, s)
+    return value
+
+
+# ---------------------------------------------------------- path extraction
+@numba.njit(cache=True, nogil=True)
+def _snap(v):
+    r = round(v)
+    return r if abs(v - r) < _SNAP else v
+
+
+@numba.njit(cache=True, nogil=True)
+def _is_node(x, y):
+    return x == math.floor(x) and y == math.floor(y)
+
+
+@numba.njit(cache=True, nogil=True)
+def _near_goal(px, py, gx, gy):
+    """Whether p may go straight to the goal (the search's seeded window)."""
+    return abs(px - gx) <= SEED_RADIUS and abs(py - gy) <= SEED_RADIUS
+
+
+@numba.njit(cache=True, nogil=True)
+def _add_candidate(cand, n, step, rest, qx, qy):
+    """Append the move to (qx, qy) costing ``step``, ``rest`` beyond it."""
+    if step + rest < np.inf:
+        cand[n, 0] = step + rest
+        cand[n, 1] = qx
+        cand[n, 2] = qy
+        cand[n, 3] = step
+        n += 1
+    return n
+
+
+@numba.njit(cache=True, nogil=True)
+def _moves_from_point(padded, values, px, py, gx, gy, cand):
+    """
+    List the moves from a point p that is not a node, scored by interpolated values.
+
+    For each cell p touches and each of its edges A-B: the endpoints (exact
+    segment cost plus their value) and the point ``q(t) = A + t (B - A)``
+    minimising ``c |p - q(t)| + g_A + t (g_B - g_A)`` (``c`` the cell's cost):
+    its stationary point ``t = t0 - k d / sqrt(c^2 - k^2)``, with ``t0`` and ``d``
+    the foot and length of the perpendicular from p and ``k = g_B - g_A``.
+    Also the goal, if p lies in its seeded window. Fills ``cand`` [K, 4] with rows
+    (score, qx, qy, step cost) and returns K.
+    """
+    h = padded.shape[0] - 2
+    w = padded.shape[1] - 2
+    n = 0
+    if _near_goal(px, py, gx, gy):
+        n = _add_candidate(cand, n, segment_cost(padded, px, py, gx, gy), 0.0, gx, gy)
+    r0, r1, c0, c1 = _touching_cells(px, py, h, w)
+    for r in range(r0, r1 + 1):
+        for c in range(c0, c1 + 1):
+            cost = padded[r + 1, c + 1]
+            for e in range(4):
+                if e == 0:
+                    ai, aj, bi, bj = r, c, r, c + 1
+                elif e == 1:
+                    ai, aj, bi, bj = r + 1, c, r + 1, c + 1
+                elif e == 2:
+                    ai, aj, bi, bj = r, c, r + 1, c
+                else:
+                    ai, aj, bi, bj = r, c + 1, r + 1, c + 1
+                ga = values[ai + 1, aj + 1]
+                gb = values[bi + 1, bj + 1]
+                ax, ay, bx, by = float(aj), float(ai), float(bj), float(bi)
+                n = _add_candidate(cand, n, segment_cost(padded, px, py, ax, ay), ga, ax, ay)
+                n = _add_candidate(cand, n, segment_cost(padded, px, py, bx, by), gb, bx, by)
+                if cost < np.inf and ga < np.inf and gb < np.inf:
+                    ex = bx - ax
+                    ey = by - ay
+                    t0 = (px - ax) * ex + (py - ay) * ey
+                    d = abs((px - ax) * ey - (py - ay) * ex)
+                    k = gb - ga
+                    if d > 0.0 and abs(k) < cost:
+                        t = t0 - k * d / math.sqrt(cost * cost - k * k)
+                        if 0.0 < t < 1.0:
+                            step = cost * math.sqrt(d * d + (t - t0) * (t - t0))
+                            n = _add_candidate(cand, n, step, ga + t * k,
+                                               _snap(ax + t * ex), _snap(ay + t * ey))
+    return n
+
+
+@numba.njit(cache=True, nogil=True)
+def _point_value(padded, values, qx, qy, gx, gy, cand):
+    """Value of any point: a node's own, else the best move's interpolated score."""
+    if qx == gx and qy == gy:
+        return 0.0
+    if _is_node(qx, qy):
+        return values[int(qy) + 1, int(qx) + 1]
+    best = np.inf
+    for m in range(_moves_from_point(padded, values, qx, qy, gx, gy, cand)):
+        best = min(best, cand[m, 0])
+    return best
+
+
+@numba.njit(cache=True, nogil=True)
+def extract_path(padded, values, sx, sy, gx, gy, out):
+    """
+    Follow the interpolated values from (sx, sy) to the goal.
+
+    A move that ends inside an edge is scored with one step of lookahead (its
+    step cost plus the best move from its end point), not by the linear
+    interpolation alone: interpolation can promise a value along an edge that
+    no move from there achieves. Moves ending on a node or the goal are exact.
+    Writes the polyline into ``out`` [cap, 2]; returns (n_points, value at the
+    start, status) with status ``OK``, ``NO_PATH``, ``EXTRACTION_FAILED`` or
+    ``BUFFER_FULL``.
+    """
+    h = padded.shape[0] - 2
+    w = padded.shape[1] - 2
+    cap = out.shape[0]
+    cand = np.empty((32, 4))
+    ahead = np.empty((32, 4))
+    px = sx
+    py = sy
+    out[0, 0] = sx
+    out[0, 1] = sy
+    n = 1
+    start_value = np.inf
+    max_steps = 4 * (h + 1) * (w + 1) + 16
+    for step in range(max_steps):
+        if px == gx and py == gy:
+            return n, (0.0 if step == 0 else start_value), OK
+        best = np.inf
+        qx = px
+        qy = py
+        q2x = np.nan
+        q2y = np.nan
+        if _is_node(px, py):
+            i = int(py)
+            j = int(px)
+            if values[i + 1, j + 1] == np.inf:
+                return n, np.inf, NO_PATH
+            if step == 0:
+                start_value = values[i + 1, j + 1]
+            if _near_goal(px, py, gx, gy):
+                best = segment_cost(padded, px, py, gx, gy)
+                qx = gx
+                qy = gy
+            for k in range(8):
+                s1i = i + _S1[k, 0]
+                s1j = j + _S1[k, 1]
+                s2i = i + _S2[k, 0]
+                s2j = j + _S2[k, 1]
+                g1v = values[s1i + 1, s1j + 1]
+                g2v = values[s2i + 1, s2j + 1]
+                c = padded[i + _CELL_C[k, 0] + 1, j + _CELL_C[k, 1] + 1]
+                b = padded[i + _CELL_B[k, 0] + 1, j + _CELL_B[k, 1] + 1]
+                # The plain 8-connected moves, exact.
+                v = min(c, b) + g1v
+                if v < best:
+                    best = v
+                    qx, qy, q2x, q2y = float(s1j), float(s1i), np.nan, np.nan
+                v = c * SQRT2 + g2v
+                if v < best:
+                    best = v
+                    qx, qy, q2x, q2y = float(s2j), float(s2i), np.nan, np.nan
+                v, kind, t = compute_cost(g1v, g2v, c, b)
+                if kind == 3:
+                    x = _snap(s1j + t * (s2j - s1j))
+                    y = _snap(s1i + t * (s2i - s1i))
+                    rest = _point_value(padded, values, x, y, gx, gy, ahead)
+                    v = c * math.sqrt(1.0 + t * t) + rest
+                    if v < best:
+                        best = v
+                        qx, qy, q2x, q2y = x, y, np.nan, np.nan
+                elif kind == 4 and v < best:
+                    best = v
+                    qx = _snap(j + t * (s1j - j))
+                    qy = _snap(i + t * (s1i - i))
+                    q2x, q2y = float(s2j), float(s2i)
+        else:
+            m_moves = _moves_from_point(padded, values, px, py, gx, gy, cand)
+            for m in range(m_moves):
+                x = cand[m, 1]
+                y = cand[m, 2]
+                v = cand[m, 0]
+                if not ((x == gx and y == gy) or _is_node(x, y)):
+                    v = cand[m, 3] + _point_value(padded, values, x, y, gx, gy, ahead)
+                if v < best:
+                    best = v
+                    qx = x
+                    qy = y
+            if step == 0:
+                # A start off the nodes: its value by the same rule as the moves.
+                start_value = best
+        if best == np.inf:
+            return n, np.inf, NO_PATH
+        if qx == px and qy == py and not (q2x == q2x):
+            return n, start_value, EXTRACTION_FAILED
+        if qx != px or qy != py:
+            if n >= cap:
+                return n, start_value, BUFFER_FULL
+            out[n, 0] = qx
+            out[n, 1] = qy
+            n += 1
+        if q2x == q2x:
+            if n >= cap:
+                return n, start_value, BUFFER_FULL
+            out[n, 0] = q2x
+            out[n, 1] = q2y
+            n += 1
+            qx, qy = q2x, q2y
+        px, py = qx, qy
+    return n, start_value, EXTRACTION_FAILED
+
+
+@numba.njit(cache=True, nogil=True)
+def _plan_one(padded, sx, sy, gx, gy, out, work):
+    """Search and extraction for one problem: (n_points, value, cost, status)."""
+    values = search_into(padded, gx, gy, work).reshape(padded.shape[0] + 1, padded.shape[1] + 1)
+    n, value, status = extract_path(padded, values, sx, sy, gx, gy, out)
+    cost = polyline_cost(padded, out[:n]) if status == OK else np.inf
+    return n, value, cost, status
+
+
+@numba.njit(cache=True, parallel=True)
+def _plan_batch(costs, map_index, starts, goals, out, n_points, values, path_costs, status,
+                n_chunks):
+    """
+    Plan every problem b on ``costs[map_index[b]]``, chunks in parallel.
+
+    Each chunk reuses one workspace and padded map for all its problems.
+    """
+    h = costs.shape[1]
+    w = costs.shape[2]
+    total = map_index.shape[0]
+    for chunk in numba.prange(n_chunks):
+        work = new_workspace(h, w)
+        padded = np.full((h + 2, w + 2), np.inf)
+        for b in range(chunk * total // n_chunks, (chunk + 1) * total // n_chunks):
+            padded[1:-1, 1:-1] = costs[map_index[b]]
+            n, v, c, s = _plan_one(padded, starts[b, 0], starts[b, 1],
+                                   goals[b, 0], goals[b, 1], out[b], work)
+            n_points[b] = n
+            values[b] = v
+            path_costs[b] = c
+            status[b] = s
+
+
+# ------------------------------------------------------------- the public API
+def validate_cost(cost) -> np.ndarray:
+    """
+    Return ``cost`` as a float64 array [H, W] or [B, H, W], or raise.
+
+    Raises :class:`InvalidCostMapError` unless every entry is positive (finite
+    or ``inf`` for an obstacle).
+    """
+    arr = np.asarray(cost)
+    if arr.dtype.kind not in 'fiu' or arr.ndim not in (2, 3) or min(arr.shape, default=0) < 1:
+        raise InvalidCostMapError(
+            f'a cost map is a non-empty 2D array of numbers, got shape {arr.shape} '
+            f'dtype {arr.dtype}')
+    arr = np.ascontiguousarray(arr, dtype=np.float64)
+    if np.isnan(arr).any():
+        raise InvalidCostMapError('the cost map has NaN entries')
+    if (arr <= 0).any():
+        raise InvalidCostMapError(
+            f'costs must be positive (inf for obstacles); the smallest is {arr.min()}')
+    return arr
+
+
+def _validate_points(points, costs, map_index, name) -> np.ndarray:
+    """
+    Check points [B, 2] on maps ``costs[map_index]``; return them snapped, float64.
+
+    Coordinates within 1e-9 of a grid line are moved onto it.
+    """
+    pts = np.array(points, dtype=np.float64, ndmin=2)
+    if pts.ndim != 2 or pts.shape[1] != 2:
+        raise PointOutsideMapError(f'{name} must be (x, y) points, got shape {pts.shape}')
+    h, w = costs.shape[1:]
+    if not np.isfinite(pts).all():
+        raise PointOutsideMapError(f'{name} has a NaN or infinite coordinate')
+    outside = (pts[:, 0] < 0) | (pts[:, 0] > w) | (pts[:, 1] < 0) | (pts[:, 1] > h)
+    if outside.any():
+        k = int(np.flatnonzero(outside)[0])
+        raise PointOutsideMapError(
+            f'{name} ({pts[k, 0]:g}, {pts[k, 1]:g}) lies outside the map [0, {w}] x [0, {h}]')
+    # Snap coordinates within rounding error of a grid line onto it.
+    near = np.abs(pts - np.round(pts)) < _SNAP
+    pts[near] = np.round(pts[near])
+    # Free if any cell whose closure holds the point is finite.
+    x, y = pts[:, 0], pts[:, 1]
+    fx = np.floor(x).astype(np.int64)
+    fy = np.floor(y).astype(np.int64)
+    free = np.zeros(len(pts), dtype=bool)
+    for dr in (0, -1):
+        for dc in (0, -1):
+            r = fy + dr
+            c = fx + dc
+            ok = ((r >= 0) & (r < h) & ((dr == 0) | (y == fy))
+                  & (c >= 0) & (c < w) & ((dc == 0) | (x == fx)))
+            free[ok] |= np.isfinite(costs[map_index[ok], r[ok], c[ok]])
+    if not free.all():
+        k = int(np.flatnonzero(~free)[0])
+        raise PointInObstacleError(f'{name} ({pts[k, 0]:g}, {pts[k, 1]:g}) lies in an obstacle')
+    return pts
+
+
+_ONE_MAP = np.zeros(1, dtype=np.int64)
+
+
+@dataclass(frozen=True)
+class Plan:
+    """
+    One planned path.
+
+    ``path`` [n, 2] (x, y) from start to goal; ``cost`` its exact path cost;
+    ``value`` the search's interpolated value at the start.
+    """
+
+    path: np.ndarray
+    cost: float
+    value: float
+
+
+@dataclass(frozen=True)
+class BatchPlan:
+    """
+    Many planned paths, flat: path b is ``points[offsets[b]:offsets[b + 1]]``.
+
+    ``costs`` [B] exact path costs (``inf`` where there is no path), ``values``
+    [B] search values at the starts, ``status`` [B] (``OK`` or ``NO_PATH``).
+    """
+
+    points: np.ndarray
+    offsets: np.ndarray
+    costs: np.ndarray
+    values: np.ndarray
+    status: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.costs)
+
+    def path(self, b: int) -> np.ndarray:
+        """Return path b [n, 2]; raises :class:`NoPathError` if it has none."""
+        if self.status[b] != OK:
+            raise NoPathError(f'problem {b}: the goal cannot be reached from the start')
+        return self.points[self.offsets[b]:self.offsets[b + 1]]
+
+
+def _path_capacity(h: int, w: int) -> int:
+    """Points kept per path in a batch; a longer path is planned again alone."""
+    return 4 * (h + w) + 16
+
+
+def _max_path_points(h: int, w: int) -> int:
+    """Points a path can have: extraction stops after this many steps."""
+    return 2 * (4 * (h + 1) * (w + 1) + 16) + 1
+
+
+def plan_many(costs, starts, goals, map_index=None, chunk: int = 1024) -> BatchPlan:
+    """
+    Plan many independent problems across all cores.
+
+    ``costs`` [M, H, W] cost maps; ``starts``, ``goals`` [B, 2] (x, y);
+    ``map_index`` [B] the map of each problem (default ``arange(B)``, M = B).
+    Invalid maps or points raise; an unreachable goal gives status
+    ``NO_PATH`` and cost ``inf`` for that problem only.
+    """
+    costs = validate_cost(costs)
+    if costs.ndim == 2:
+        costs = costs[None]
+    starts = np.atleast_2d(np.asarray(starts, dtype=np.float64))
+    goals = np.atleast_2d(np.asarray(goals, dtype=np.float64))
+    if map_index is None:
+        map_index = np.arange(len(starts)) if len(costs) > 1 else np.zeros(len(starts), int)
+    map_index = np.ascontiguousarray(map_index, dtype=np.int64)
+    if starts.shape != goals.shape or starts.shape[1:] != (2,) or len(map_index) != len(starts):
+        raise ValueError(f'starts {starts.shape}, goals {goals.shape} and map_index '
+                         f'{map_index.shape} must be [B, 2], [B, 2] and [B]')
+    if len(map_index) and (map_index.min() < 0 or map_index.max() >= len(costs)):
+        raise ValueError(f'map_index must lie in [0, {len(costs)})')
+    starts = _validate_points(starts, costs, map_index, 'start')
+    goals = _validate_points(goals, costs, map_index, 'goal')
+
+    b_total = len(map_index)
+    h, w = costs.shape[1:]
+    cap = _path_capacity(h, w)
+    paths, values, path_costs, status = [], np.empty(b_total), np.empty(b_total), np.empty(
+        b_total, np.int64)
+    for lo in range(0, b_total, chunk):
+        hi = min(lo + chunk, b_total)
+        out = np.empty((hi - lo, cap, 2))
+        n_points = np.empty(hi - lo, np.int64)
+        _plan_batch(costs, map_index[lo:hi], starts[lo:hi], goals[lo:hi], out, n_points,
+                    values[lo:hi], path_costs[lo:hi], status[lo:hi],
+                    min(4 * numba.get_num_threads(), hi - lo))
+        for k in range(hi - lo):
+            b = lo + k
+            if status[b] == BUFFER_FULL:
+                # A winding path: rerun alone with a buffer that always fits.
+                big = np.empty((_max_path_points(h, w), 2))
+                n, values[b], path_costs[b], status[b] = _plan_one(
+                    pad_cost(costs[map_index[b]]), starts[b, 0], starts[b, 1],
+                    goals[b, 0], goals[b, 1], big, new_workspace(h, w))
+                paths.append(big[:n].copy())
+            else:
+                paths.append(out[k, :n_points[k]].copy())
+            if status[b] == EXTRACTION_FAILED:
+                raise RuntimeError(f'Field D* path extraction failed on problem {b}: '
+                                   'please report this map')
+            if status[b] != OK:
+                paths[-1] = paths[-1][:0]
+    lengths = np.array([len(p) for p in paths], dtype=np.int64)
+    offsets = np.zeros(b_total + 1, dtype=np.int64)
+    np.cumsum(lengths, out=offsets[1:])
+    points = np.concatenate(paths) if paths else np.empty((0, 2))
+    return BatchPlan(points, offsets, path_costs, values, status)
+
+
+def plan(cost, start, goal) -> Plan:
+    """
+    Plan from ``start`` to ``goal`` (x, y) on ``cost`` [H, W] with Field D*.
+
+    Raises :class:`InvalidCostMapError`, :class:`PointOutsideMapError`,
+    :class:`PointInObstacleError` or :class:`NoPathError`.
+    """
+    cost = validate_cost(cost)
+    if cost.ndim != 2:
+        raise InvalidCostMapError(f'plan takes one [H, W] cost map, got shape {cost.shape}')
+    s = _validate_points([start], cost[None], _ONE_MAP, 'start')[0]
+    g = _validate_points([goal], cost[None], _ONE_MAP, 'goal')[0]
+    h, w = cost.shape
+    padded = pad_cost(cost)
+    work = new_workspace(h, w)
+    out = np.empty((_path_capacity(h, w), 2))
+    n, value, path_cost_, status = _plan_one(padded, s[0], s[1], g[0], g[1], out, work)
+    if status == BUFFER_FULL:
+        out = np.empty((_max_path_points(h, w), 2))
+        n, value, path_cost_, status = _plan_one(padded, s[0], s[1], g[0], g[1], out, work)
+    if status == NO_PATH:
+        raise NoPathError(f'the goal ({g[0]:g}, {g[1]:g}) cannot be reached from the start '
+                          f'({s[0]:g}, {s[1]:g})')
+    if status != OK:
+        raise RuntimeError('Field D* path extraction failed: please report this map')
+    return Plan(out[:n].copy(), float(path_cost_), float(value))
+
+
+def value_function(cost, goal) -> np.ndarray:
+    """Field D* value of every node for ``goal``: [H + 1, W + 1], ``inf`` unreachable."""
+    cost = validate_cost(cost)
+    if cost.ndim != 2:
+        raise InvalidCostMapError(f'value_function takes one [H, W] cost map, got {cost.shape}')
+    g = _validate_points([goal], cost[None], _ONE_MAP, 'goal')[0]
+    return search_values(pad_cost(cost), g[0], g[1])[1:-1, 1:-1].copy()

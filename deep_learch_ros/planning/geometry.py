@@ -1,0 +1,203 @@
+"""
+Exact integration of a per-cell cost along polylines on a grid.
+
+Coordinates follow the planner's convention (see :mod:`deep_learch_ros.planning`):
+``x`` is the column, ``y`` the row, both continuous; cell ``(r, c)`` covers
+``x in [c, c+1]`` and ``y in [r, r+1]``.
+
+A segment is cut where it crosses the grid lines ``x = k`` and ``y = k``. Each
+piece lies in one cell, except a piece running *along* a grid line, which
+borders two cells: moving along the edge between two cells costs the cheaper of
+them (the Field D* convention), and outside the map costs ``inf``.
+
+The kernels work on a cost map padded with one ring of ``inf`` cells
+(:func:`pad_cost`), so cell ``(r, c)`` is ``padded[r + 1, c + 1]`` and no bounds
+checks are needed for the cells beside the map's border.
+"""
+
+import math
+
+import numba
+import numpy as np
+
+_EDGE_TOL = 1e-9
+
+
+def pad_cost(cost: np.ndarray) -> np.ndarray:
+    """Return ``cost`` [H, W] as float64 [H + 2, W + 2] with an ``inf`` border."""
+    h, w = cost.shape
+    padded = np.full((h + 2, w + 2), np.inf)
+    padded[1:-1, 1:-1] = cost
+    return padded
+
+
+@numba.njit(cache=True, nogil=True)
+def _next_crossing(p0, d):
+    """Parameter step and first crossing of the grid lines along one axis."""
+    if d > 0.0:
+        return (math.floor(p0) + 1.0 - p0) / d, 1.0 / d
+    if d < 0.0:
+        return (p0 - (math.ceil(p0) - 1.0)) / -d, -1.0 / d
+    return np.inf, np.inf
+
+
+@numba.njit(cache=True, nogil=True)
+def _piece_cells(x0, y0, dx, dy, xm, ym):
+    """
+    Cells a piece with midpoint (xm, ym) lies in: (r, c, r2, c2) padded.
+
+    ``r2, c2`` is the second cell of a piece along a grid line, else ``-1``.
+    """
+    if dx == 0.0 and abs(x0 - round(x0)) < _EDGE_TOL:
+        c = int(round(x0))
+        r = int(math.floor(ym))
+        return r + 1, c, r + 1, c + 1          # left and right of x = c
+    if dy == 0.0 and abs(y0 - round(y0)) < _EDGE_TOL:
+        r = int(round(y0))
+        c = int(math.floor(xm))
+        return r, c + 1, r + 1, c + 1          # below and above y = r
+    return int(math.floor(ym)) + 1, int(math.floor(xm)) + 1, -1, -1
+
+
+@numba.njit(cache=True, nogil=True)
+def _clip_cell(padded_shape, r, c):
+    """Clamp a padded cell index to the padded array (outside is ``inf``)."""
+    r = min(max(r, 0), padded_shape[0] - 1)
+    c = min(max(c, 0), padded_shape[1] - 1)
+    return r, c
+
+
+@numba.njit(cache=True, nogil=True)
+def segment_cost(padded, x0, y0, x1, y1):
+    """
+    Integral of cell cost along the segment (x0, y0) -> (x1, y1).
+
+    ``padded`` is a cost map from :func:`pad_cost`. Returns ``inf`` if the
+    segment crosses an obstacle cell or leaves the map.
+    """
+    dx = x1 - x0
+    dy = y1 - y0
+    length = math.sqrt(dx * dx + dy * dy)
+    if length == 0.0:
+        return 0.0
+    tx, stx = _next_crossing(x0, dx)
+    ty, sty = _next_crossing(y0, dy)
+    t = 0.0
+    total = 0.0
+    while t < 1.0:
+        t_end = min(tx, ty, 1.0)
+        if t_end > t:
+            tm = 0.5 * (t + t_end)
+            r, c, r2, c2 = _piece_cells(x0, y0, dx, dy, x0 + tm * dx, y0 + tm * dy)
+            r, c = _clip_cell(padded.shape, r, c)
+            cell_cost = padded[r, c]
+            if r2 >= 0:
+                r2, c2 = _clip_cell(padded.shape, r2, c2)
+                cell_cost = min(cell_cost, padded[r2, c2])
+            if cell_cost == np.inf:
+                return np.inf
+            total += (t_end - t) * length * cell_cost
+        if tx <= t_end:
+            tx += stx
+        if ty <= t_end:
+            ty += sty
+        t = t_end
+    return total
+
+
+@numba.njit(cache=True, nogil=True)
+def polyline_cost(padded, path):
+    """Integral of cell cost along a polyline ``path`` [n, 2] of (x, y)."""
+    total = 0.0
+    for k in range(path.shape[0] - 1):
+        total += segment_cost(padded, path[k, 0], path[k, 1], path[k + 1, 0], path[k + 1, 1])
+    return total
+
+
+@numba.njit(cache=True, nogil=True)
+def accumulate_cell_lengths(padded, path, out):
+    """
+    Add the length of ``path`` [n, 2] inside each cell to ``out`` [H, W].
+
+    A piece along the edge between two cells goes to the cheaper of them by
+    ``padded`` (ties and an all-ones map: split equally), so that
+    ``sum(cost * out) == polyline_cost(padded, path)`` holds exactly.
+    """
+    h, w = out.shape
+    for k in range(path.shape[0] - 1):
+        x0, y0 = path[k, 0], path[k, 1]
+        dx = path[k + 1, 0] - x0
+        dy = path[k + 1, 1] - y0
+        length = math.sqrt(dx * dx + dy * dy)
+        if length == 0.0:
+            continue
+        tx, stx = _next_crossing(x0, dx)
+        ty, sty = _next_crossing(y0, dy)
+        t = 0.0
+        while t < 1.0:
+            t_end = min(tx, ty, 1.0)
+            if t_end > t:
+                tm = 0.5 * (t + t_end)
+                r, c, r2, c2 = _piece_cells(x0, y0, dx, dy, x0 + tm * dx, y0 + tm * dy)
+                piece = (t_end - t) * length
+                inside = 1 <= r <= h and 1 <= c <= w
+                if r2 >= 0:
+                    inside2 = 1 <= r2 <= h and 1 <= c2 <= w
+                    a = padded[r, c] if inside else np.inf
+                    b = padded[r2, c2] if inside2 else np.inf
+                    if inside and inside2 and a == b:
+                        out[r - 1, c - 1] += 0.5 * piece
+                        out[r2 - 1, c2 - 1] += 0.5 * piece
+                    elif inside and (a < b or not inside2):
+                        out[r - 1, c - 1] += piece
+                    elif inside2:
+                        out[r2 - 1, c2 - 1] += piece
+                elif inside:
+                    out[r - 1, c - 1] += piece
+            if tx <= t_end:
+                tx += stx
+            if ty <= t_end:
+                ty += sty
+            t = t_end
+
+
+def _as_path(path) -> np.ndarray:
+    arr = np.ascontiguousarray(path, dtype=np.float64)
+    if arr.ndim != 2 or arr.shape[1] != 2 or arr.shape[0] < 1:
+        raise ValueError(f'a path is an [n, 2] array of (x, y) points, got shape {arr.shape}')
+    if not np.all(np.isfinite(arr)):
+        raise ValueError('a path has a NaN or infinite coordinate')
+    return arr
+
+
+def path_cost(cost: np.ndarray, path) -> float:
+    """
+    Exact integral of ``cost`` [H, W] along the polyline ``path`` [n, 2].
+
+    Each segment's length inside each cell times that cell's cost; along an
+    edge between two cells, the cheaper one. ``inf`` if the path crosses an
+    obstacle cell or leaves the map.
+    """
+    from .field_dstar import validate_cost
+    return float(polyline_cost(pad_cost(validate_cost(cost)), _as_path(path)))
+
+
+def cell_lengths(path, shape, cost: np.ndarray = None) -> np.ndarray:
+    """
+    Length of the polyline ``path`` [n, 2] inside each cell, dense [H, W].
+
+    Parts of the path outside the map are ignored. A part running along the
+    edge between two cells is given to the cheaper cell of ``cost`` [H, W] when
+    it is passed (so ``(cost * cell_lengths(p, shape, cost)).sum()`` equals
+    ``path_cost(cost, p)``), and split equally between the two without it.
+    """
+    h, w = int(shape[0]), int(shape[1])
+    if cost is None:
+        padded = np.ones((h + 2, w + 2))
+    else:
+        if np.shape(cost) != (h, w):
+            raise ValueError(f'cost has shape {np.shape(cost)}, expected {(h, w)}')
+        padded = pad_cost(np.asarray(cost, dtype=np.float64))
+    out = np.zeros((h, w))
+    accumulate_cell_lengths(padded, _as_path(path), out)
+    return out

@@ -1,0 +1,44 @@
+"""Pictures of cost maps and paths (matplotlib, no display needed)."""
+
+import matplotlib
+
+matplotlib.use('Agg')
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+
+def draw_grid(ax, grid: np.ndarray, title: str, cmap: str = 'viridis', vmin=None, vmax=None):
+    """
+    Draw ``grid`` [H, W] in grid coordinates (x right, y up: row 0 at the bottom).
+
+    ``inf`` cells are drawn black. Returns the image for a colour bar.
+    """
+    shown = np.ma.masked_invalid(np.where(np.isinf(grid), np.nan, grid))
+    colours = plt.get_cmap(cmap).copy()
+    colours.set_bad('black')
+    h, w = grid.shape
+    image = ax.imshow(shown, origin='lower', extent=(0, w, 0, h), cmap=colours,
+                      vmin=vmin, vmax=vmax, interpolation='nearest')
+    ax.set_title(title)
+    ax.set_xlim(0, w)
+    ax.set_ylim(0, h)
+    return image
+
+
+def draw_path(ax, path: np.ndarray, colour: str = 'white', label: str = None):
+    """Draw the polyline ``path`` [n, 2] of (x, y) with its start and goal marked."""
+    path = np.asarray(path)
+    ax.plot(path[:, 0], path[:, 1], '-', color=colour, lw=1.6, label=label)
+    ax.plot(path[0, 0], path[0, 1], 'o', color=colour, ms=5)
+    ax.plot(path[-1, 0], path[-1, 1], '*', color=colour, ms=9)
+
+
+def save_cost_and_path(cost: np.ndarray, path: np.ndarray, out: str, title: str = 'cost'):
+    """Write a PNG of ``cost`` [H, W] with ``path`` [n, 2] drawn over it."""
+    fig, ax = plt.subplots(figsize=(5.5, 5))
+    image = draw_grid(ax, cost, title)
+    draw_path(ax, path)
+    fig.colorbar(image, ax=ax, label='cost per cell length')
+    fig.tight_layout()
+    fig.savefig(out, dpi=110)
+    plt.close(fig)

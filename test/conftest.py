@@ -1,0 +1,13 @@
+"""
+Test set-up shared by every test module.
+
+Every process a test starts that may create a ROS node talks DDS on loopback
+only, in a domain of its own, so parallel runs never hear each other and no
+discovery traffic leaves the machine.
+"""
+
+import os
+
+os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+os.environ.setdefault('ROS_DOMAIN_ID', str(100 + os.getpid() % 100))
+os.environ.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')

@@ -1,0 +1,234 @@
+"""Field D* against closed forms, scipy's 8-connected Dijkstra, and its own invariants."""
+
+import math
+import time
+
+from deep_learch_ros.planning import (InvalidCostMapError, NoPathError, path_cost, plan,
+                                      plan_many, PointInObstacleError, PointOutsideMapError,
+                                      value_function)
+from deep_learch_ros.planning.grid_graph import corner_distances
+import numpy as np
+import pytest
+
+
+def random_map(rng, h, w, obstacle_fraction=0.2, low=1.0, high=10.0):
+    """Return costs uniform in [low, high] with a fraction of obstacle (inf) cells."""
+    cost = rng.uniform(low, high, (h, w))
+    cost[rng.uniform(size=(h, w)) < obstacle_fraction] = np.inf
+    return cost
+
+
+def octile(dx, dy):
+    """Return the 8-connected grid distance on a uniform unit-cost map (closed form)."""
+    a, b = max(abs(dx), abs(dy)), min(abs(dx), abs(dy))
+    return a - b + math.sqrt(2.0) * b
+
+
+def free_nodes(cost):
+    """Return corner nodes (x, y) that touch at least one free cell."""
+    h, w = cost.shape
+    padded = np.full((h + 2, w + 2), np.inf)
+    padded[1:-1, 1:-1] = cost
+    free = np.isfinite(padded[:-1, :-1]) | np.isfinite(padded[1:, :-1]) \
+        | np.isfinite(padded[:-1, 1:]) | np.isfinite(padded[1:, 1:])
+    ys, xs = np.nonzero(free)
+    return np.stack([xs, ys], axis=1).astype(float)
+
+
+def assert_avoids_obstacles(cost, path, samples=50):
+    """Sample every segment: no sample strictly inside an obstacle cell."""
+    for p, q in zip(path[:-1], path[1:]):
+        for t in (np.arange(samples) + 0.5) / samples:
+            x, y = p + t * (q - p)
+            if abs(x - round(x)) < 1e-7 or abs(y - round(y)) < 1e-7:
+                continue            # on a grid line: bordering an obstacle is allowed
+            assert np.isfinite(cost[int(y), int(x)]), f'path enters obstacle cell at {x}, {y}'
+
+
+@pytest.mark.parametrize('degrees', [0, 4, 9, 15, 21, 26.565, 33, 38, 42, 45])
+def test_uniform_cost_is_euclidean_and_beats_8_connected(degrees):
+    cost = np.ones((128, 128))
+    gx = 120.0
+    gy = float(round(gx * math.tan(math.radians(degrees))))
+    result = plan(cost, (0, 0), (gx, gy))
+    euclid = math.hypot(gx, gy)
+    assert result.cost == pytest.approx(euclid, rel=0.005)
+    assert abs(result.cost / result.value - 1) < 0.005
+    eight = octile(gx, gy)
+    # The closed form agrees with scipy on the same graph.
+    assert corner_distances(cost, (0, 0))[int(gy), int(gx)] == pytest.approx(eight)
+    if 0 < gy < gx:
+        assert result.cost < eight * (1 - 1e-3)
+    else:
+        assert result.cost == pytest.approx(eight, rel=1e-9)
+
+
+def test_never_worse_than_8_connected_dijkstra_and_same_reachability():
+    rng = np.random.default_rng(7)
+    for trial in range(12):
+        h, w = rng.integers(8, 40, 2)
+        cost = random_map(rng, h, w, obstacle_fraction=0.25)
+        nodes = free_nodes(cost)
+        goal = nodes[rng.integers(len(nodes))]
+        dist = corner_distances(cost, goal)
+        values = value_function(cost, goal)
+        np.testing.assert_array_equal(np.isfinite(values), np.isfinite(dist))
+        finite = np.isfinite(dist)
+        assert (values[finite] <= dist[finite] * (1 + 1e-12)).all()
+        for start in nodes[rng.choice(len(nodes), 8, replace=False)]:
+            d = dist[int(start[1]), int(start[0])]
+            if np.isinf(d):
+                with pytest.raises(NoPathError):
+                    plan(cost, start, goal)
+                continue
+            result = plan(cost, start, goal)
+            assert result.cost <= d * (1 + 1e-9), (trial, start, goal)
+
+
+def test_extracted_path_is_valid_and_matches_the_search_value():
+    rng = np.random.default_rng(11)
+    checked = 0
+    ratios = []
+    while checked < 40:
+        h, w = rng.integers(16, 48, 2)
+        cost = random_map(rng, h, w, obstacle_fraction=0.15)
+        start = rng.uniform(0, 1, 2) * (w, h)
+        goal = rng.uniform(0, 1, 2) * (w, h)
+        try:
+            result = plan(cost, start, goal)
+        except (NoPathError, PointInObstacleError):
+            continue
+        checked += 1
+        path = result.path
+        np.testing.assert_allclose(path[0], start, atol=1e-9)
+        np.testing.assert_allclose(path[-1], goal, atol=1e-9)
+        assert_avoids_obstacles(cost, path)
+        # Vertices other than the ends lie on cell edges.
+        inner = path[1:-1]
+        on_line = (np.abs(inner - np.round(inner)) < 1e-9).any(axis=1)
+        assert on_line.all()
+        assert result.cost == pytest.approx(path_cost(cost, path), rel=1e-12)
+        ratios.append(result.cost / result.value)
+        # The path never costs more than the search promised (half a percent
+        # of slack); the search's linear interpolation tends to overestimate.
+        assert result.cost <= result.value * 1.005
+    assert abs(np.median(ratios) - 1) < 0.005
+
+
+def test_scaling_costs_scales_path_cost_and_keeps_the_path():
+    rng = np.random.default_rng(3)
+    cost = random_map(rng, 30, 40)
+    nodes = free_nodes(cost)
+    start, goal = nodes[0], nodes[-1]
+    base = plan(cost, start, goal)
+    for k in (0.1, 3.0, 250.0):
+        scaled = plan(cost * k, start, goal)
+        assert scaled.cost == pytest.approx(k * base.cost, rel=1e-9)
+        np.testing.assert_allclose(scaled.path, base.path, atol=1e-9)
+
+
+def test_raising_a_cell_never_lowers_any_value():
+    rng = np.random.default_rng(5)
+    for _ in range(10):
+        cost = random_map(rng, 20, 20, obstacle_fraction=0.1)
+        nodes = free_nodes(cost)
+        goal = nodes[rng.integers(len(nodes))]
+        before = value_function(cost, goal)
+        r, c = rng.integers(0, 20, 2)
+        raised = cost.copy()
+        raised[r, c] = raised[r, c] * rng.uniform(1.5, 20) if np.isfinite(raised[r, c]) else 1.0
+        if not np.isfinite(cost[r, c]):
+            raised, cost = cost, raised      # lowering an obstacle, seen the other way
+            before = value_function(cost, goal)
+        after = value_function(raised, goal)
+        finite = np.isfinite(before)
+        assert (after[finite] >= before[finite] - 1e-9).all()
+
+
+def test_batched_planning_equals_one_by_one():
+    rng = np.random.default_rng(13)
+    maps = np.stack([random_map(rng, 24, 24, obstacle_fraction=0.1) for _ in range(6)])
+    starts, goals, index = [], [], []
+    for m in range(6):
+        nodes = free_nodes(maps[m])
+        rows, cols = np.nonzero(np.isfinite(maps[m]))
+        for _ in range(5):
+            a = rng.integers(len(rows))       # a point inside a free cell
+            starts.append((cols[a] + rng.uniform(), rows[a] + rng.uniform()))
+            goals.append(nodes[rng.integers(len(nodes))])
+            index.append(m)
+    starts = np.array(starts)
+    batch = plan_many(maps, starts, np.array(goals), map_index=np.array(index))
+    assert len(batch) == 30
+    for b in range(30):
+        try:
+            single = plan(maps[index[b]], starts[b], goals[b])
+        except NoPathError:
+            assert batch.status[b] != 0 and np.isinf(batch.costs[b])
+            with pytest.raises(NoPathError):
+                batch.path(b)
+            continue
+        np.testing.assert_array_equal(batch.path(b), single.path)
+        assert batch.costs[b] == single.cost
+        assert batch.values[b] == single.value
+
+
+def test_batched_planning_of_many_problems_on_a_shared_map():
+    cost = np.ones((16, 16))
+    starts = np.array([(0.0, 0.0)] * 40)
+    goals = np.array([(16.0, float(k % 17)) for k in range(40)])
+    batch = plan_many(cost, starts, goals)
+    expected = np.hypot(16.0, goals[:, 1])
+    np.testing.assert_allclose(batch.costs, expected, rtol=0.005)
+
+
+def test_start_equals_goal():
+    result = plan(np.ones((4, 4)), (1.5, 2.5), (1.5, 2.5))
+    assert result.cost == 0.0
+    assert len(result.path) == 1
+
+
+@pytest.mark.parametrize('cost, error', [
+    (np.array([[1.0, np.nan], [1.0, 1.0]]), InvalidCostMapError),
+    (np.array([[1.0, 0.0], [1.0, 1.0]]), InvalidCostMapError),
+    (np.array([[1.0, -2.0], [1.0, 1.0]]), InvalidCostMapError),
+    (np.ones((0, 3)), InvalidCostMapError),
+    (np.ones(5), InvalidCostMapError),
+    (np.array([['a', 'b']]), InvalidCostMapError),
+])
+def test_bad_cost_maps_are_refused(cost, error):
+    with pytest.raises(error):
+        plan(cost, (0, 0), (1, 1))
+
+
+@pytest.mark.parametrize('start, goal, error', [
+    ((-0.1, 0), (3, 3), PointOutsideMapError),
+    ((0, 0), (3, 4.5), PointOutsideMapError),
+    ((np.nan, 0), (3, 3), PointOutsideMapError),
+    ((0, 0), (np.inf, 3), PointOutsideMapError),
+    ((1.5, 1.5), (3, 3), PointInObstacleError),      # inside the obstacle cell (1, 1)
+    ((0, 0), (2.0, 2.0), PointInObstacleError),      # corner touching only obstacles
+])
+def test_bad_points_are_refused(start, goal, error):
+    cost = np.ones((4, 4))
+    cost[1:3, 1:3] = np.inf
+    with pytest.raises(error):
+        plan(cost, start, goal)
+
+
+def test_unreachable_goal_raises_quickly():
+    cost = np.ones((200, 200))
+    cost[:, 100] = np.inf                             # a wall splits the map
+    t0 = time.perf_counter()
+    with pytest.raises(NoPathError):
+        plan(cost, (0, 0), (200, 200))
+    assert time.perf_counter() - t0 < 5.0
+    batch = plan_many(np.stack([cost, np.ones((200, 200))]), [(0, 0), (0, 0)],
+                      [(200, 200), (200, 200)])
+    assert list(batch.status != 0) == [True, False]
+
+
+def test_path_may_run_along_an_obstacle_edge():
+    cost = np.array([[1.0, np.inf], [1.0, np.inf]])
+    result = plan(cost, (1, 0), (1, 2))               # the edge x = 1 borders the wall
+    assert result.cost == pytest.approx(2.0)

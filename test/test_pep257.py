@@ -1,0 +1,15 @@
+"""The ament pep257 docstring linter over the package."""
+
+from pathlib import Path
+
+from ament_pep257.main import main
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.mark.linter
+@pytest.mark.pep257
+def test_pep257():
+    rc = main(argv=[str(ROOT / 'deep_learch_ros'), str(ROOT / 'test')])
+    assert rc == 0, 'Found code style errors / warnings'
