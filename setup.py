@@ -22,7 +22,7 @@ setup(
     maintainer_email='maintainers@deep-learch-ros.invalid',
     description='Deep-LEARCH cost map learning, Field D* planning and ROS 2 nodes',
     license='BSD-3-Clause',
-    tests_require=['pytest'],
+    extras_require={'test': ['pytest']},
     entry_points={
         'console_scripts': [
             'deep-learch = deep_learch_ros.cli:main',

@@ -1,0 +1,29 @@
+"""The package as colcon builds it on a ROS install: ament_python layout under install/."""
+
+from pathlib import Path
+import shutil
+import subprocess
+import sys
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+COLCON = Path(sys.executable).parent / 'colcon'
+
+
+@pytest.mark.skipif(not COLCON.exists(), reason='colcon is not installed in this environment')
+def test_colcon_build_lays_out_an_ament_python_package(tmp_path):
+    src = tmp_path / 'src' / 'deep_learch_ros'
+    shutil.copytree(ROOT, src, ignore=shutil.ignore_patterns(
+        '.venv', '.git', 'build', 'install', 'log', 'results', '__pycache__', '*.egg-info'))
+    proc = subprocess.run([str(COLCON), 'build', '--base-paths', 'src'], cwd=tmp_path,
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    prefix = tmp_path / 'install' / 'deep_learch_ros'
+    assert (prefix / 'share/ament_index/resource_index/packages/deep_learch_ros').is_file()
+    assert (prefix / 'share/deep_learch_ros/package.xml').is_file()
+    assert (prefix / 'lib/deep_learch_ros/deep-learch').is_file()
+    for folder in ('config', 'launch'):
+        shipped = sorted(p.name for p in (ROOT / folder).glob('*') if p.is_file())
+        installed = sorted(p.name for p in (prefix / 'share/deep_learch_ros' / folder).glob('*'))
+        assert installed == shipped
