@@ -60,6 +60,57 @@ def cmd_plan(args) -> int:
     return 0
 
 
+def cmd_generate(args) -> int:
+    """Generate a data set file with a progress bar."""
+    from tqdm import tqdm
+
+    from .worlds import DemoParams, generate_dataset, save_dataset
+    from .worlds.generate import params_with
+    if args.scenes < 1 or args.demos < 1:
+        raise CommandError('--scenes and --demos must be at least 1')
+    if args.size < 8 or args.size > 1024:
+        raise CommandError(f'--size must lie in [8, 1024], got {args.size}')
+    if not 0 <= args.min_distance < 1:
+        raise CommandError('--min-distance is a fraction of the grid size, in [0, 1)')
+    bars = {'scenes': tqdm(total=args.scenes, desc='scenes', unit='scene', leave=False),
+            'plans': tqdm(total=args.scenes * args.demos, desc='demonstrations', unit='plan',
+                          leave=False)}
+    try:
+        dataset = generate_dataset(
+            args.dataset, args.scenes, args.seed, params_with(args.size),
+            DemoParams(per_scene=args.demos, min_distance=args.min_distance),
+            progress=lambda stage, n: bars[stage].update(n))
+    finally:
+        for bar in bars.values():
+            bar.close()
+    save_dataset(dataset, args.out)
+    p = dataset.params
+    print(f'wrote {args.out}: {dataset.n_scenes} {args.dataset} scenes of '
+          f'{args.size}x{args.size}, {dataset.n_demos} demonstrations '
+          f'({p["redrawn_pairs"]} pairs redrawn for want of a path, '
+          f'{p["missing_demos"]} missing)')
+    return 0
+
+
+def _load_dataset(path):
+    from .worlds import DatasetError, load_dataset
+    try:
+        return load_dataset(path)
+    except DatasetError as exc:
+        raise CommandError(str(exc))
+
+
+def cmd_show(args) -> int:
+    """Draw one scene of a data set: occupancy, true cost, demonstrations."""
+    from .plotting import save_scene
+    dataset = _load_dataset(args.data)
+    if not 0 <= args.scene < dataset.n_scenes:
+        raise CommandError(f'--scene must lie in [0, {dataset.n_scenes}), got {args.scene}')
+    save_scene(dataset, args.scene, args.png)
+    print(f'wrote {args.png}')
+    return 0
+
+
 def demo_cost_map(size: int, seed: int) -> np.ndarray:
     """Return a smooth random cost map [size, size] in 1..10 with round obstacles (inf)."""
     from scipy.ndimage import gaussian_filter
@@ -100,6 +151,24 @@ def build_parser() -> argparse.ArgumentParser:
     """Return the parser of every subcommand."""
     parser = _Parser(prog='deep-learch', description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest='command', required=True)
+
+    from .worlds import KINDS
+    p = sub.add_parser('generate', help='generate a data set file')
+    p.add_argument('--dataset', required=True, choices=KINDS)
+    p.add_argument('--scenes', type=int, default=800)
+    p.add_argument('--demos', type=int, default=20, help='demonstrations per scene')
+    p.add_argument('--size', type=int, default=32, help='grid size in cells')
+    p.add_argument('--min-distance', type=float, default=0.25,
+                   help='least start-goal distance, a fraction of the grid size')
+    p.add_argument('--seed', type=int, default=0)
+    p.add_argument('--out', required=True, help='the .npz file to write')
+    p.set_defaults(func=cmd_generate)
+
+    p = sub.add_parser('show', help='draw one scene of a data set file')
+    p.add_argument('data', help='a data set .npz')
+    p.add_argument('--scene', type=int, default=0)
+    p.add_argument('--png', required=True)
+    p.set_defaults(func=cmd_show)
 
     p = sub.add_parser('plan', help='plan one query with Field D*')
     p.add_argument('--cost', required=True, help='cost map, .npy [H, W]; inf = obstacle')

@@ -42,3 +42,36 @@ def save_cost_and_path(cost: np.ndarray, path: np.ndarray, out: str, title: str 
     fig.tight_layout()
     fig.savefig(out, dpi=110)
     plt.close(fig)
+
+
+def draw_occupancy(ax, occupancy: np.ndarray, title: str = 'occupancy'):
+    """Draw an occupancy grid [H, W]: free white, occupied black, unknown grey, heading red."""
+    from matplotlib.colors import ListedColormap
+    from .worlds.occupancy import FREE, HEADING, OCCUPIED, UNKNOWN
+    codes = np.select([occupancy == UNKNOWN, occupancy == FREE, occupancy == HEADING,
+                       occupancy == OCCUPIED], [0, 1, 2, 3], 1)
+    h, w = occupancy.shape
+    ax.imshow(codes, origin='lower', extent=(0, w, 0, h), interpolation='nearest',
+              cmap=ListedColormap(['#9a9a9a', 'white', '#d62728', 'black']), vmin=0, vmax=3)
+    ax.set_title(title)
+
+
+def save_scene(dataset, scene: int, out: str):
+    """Write a PNG of one data set scene: occupancy, true cost, and its demonstrations."""
+    fig, axes = plt.subplots(1, 3, figsize=(13, 4.4))
+    occupancy = dataset.occupancy[scene]
+    draw_occupancy(axes[0], occupancy, f'occupancy ({dataset.kind})')
+    if dataset.kind == 'lidar':
+        x, y, _ = dataset.scene_meta[scene]
+        axes[0].plot(x, y, 'o', color='tab:blue', ms=6, label='lidar')
+        axes[0].legend(loc='upper right', fontsize=8)
+    cost = dataset.true_cost[scene].astype(float)
+    image = draw_grid(axes[1], cost, 'true cost (black: obstacle)')
+    fig.colorbar(image, ax=axes[1], fraction=0.046)
+    draw_grid(axes[2], cost, f'{len(dataset.demos_of(scene))} demonstrations')
+    colours = plt.get_cmap('tab20')
+    for k, d in enumerate(dataset.demos_of(scene)):
+        draw_path(axes[2], dataset.demo(d), colour=colours(k % 20))
+    fig.tight_layout()
+    fig.savefig(out, dpi=100)
+    plt.close(fig)

@@ -662,14 +662,16 @@ def _max_path_points(h: int, w: int) -> int:
     return 2 * (4 * (h + 1) * (w + 1) + 16) + 1
 
 
-def plan_many(costs, starts, goals, map_index=None, chunk: int = 1024) -> BatchPlan:
+def plan_many(costs, starts, goals, map_index=None, chunk: int = 1024,
+              progress=None) -> BatchPlan:
     """
     Plan many independent problems across all cores.
 
     ``costs`` [M, H, W] cost maps; ``starts``, ``goals`` [B, 2] (x, y);
     ``map_index`` [B] the map of each problem (default ``arange(B)``, M = B).
     Invalid maps or points raise; an unreachable goal gives status
-    ``NO_PATH`` and cost ``inf`` for that problem only.
+    ``NO_PATH`` and cost ``inf`` for that problem only. ``progress``, if
+    given, is called with the number of problems finished after each chunk.
     """
     costs = validate_cost(costs)
     if costs.ndim == 2:
@@ -715,6 +717,8 @@ def plan_many(costs, starts, goals, map_index=None, chunk: int = 1024) -> BatchP
                                    'please report this map')
             if status[b] != OK:
                 paths[-1] = paths[-1][:0]
+        if progress is not None:
+            progress(hi - lo)
     lengths = np.array([len(p) for p in paths], dtype=np.int64)
     offsets = np.zeros(b_total + 1, dtype=np.int64)
     np.cumsum(lengths, out=offsets[1:])
