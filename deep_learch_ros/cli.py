@@ -111,6 +111,135 @@ def cmd_show(args) -> int:
     return 0
 
 
+def _inner_steps(text: str) -> list:
+    try:
+        values = [int(v) for v in text.split(',')]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'expected comma-separated integers, got {text!r}')
+    if not values or min(values) < 1:
+        raise argparse.ArgumentTypeError('inner steps must be positive integers')
+    return values
+
+
+def _train_config(args):
+    from .learning.trainer import TrainConfig
+    try:
+        return TrainConfig(model=args.model, width=args.width, batch_scenes=args.batch_scenes,
+                           learning_rate=args.lr, proximal=args.proximal,
+                           weight_decay=args.weight_decay, eta=args.eta,
+                           eta_schedule=args.eta_schedule, eta_m=args.eta_m,
+                           exponentiated=not args.linear, margin_scale=args.margin_scale,
+                           margin_sigma=args.margin_sigma,
+                           validation_fraction=args.validation_fraction,
+                           split_seed=args.seed, seed=args.seed,
+                           reset_each_iteration=args.reset_each_iteration)
+    except ValueError as exc:
+        raise CommandError(str(exc))
+
+
+def cmd_train(args) -> int:
+    """Train Deep-LEARCH runs (one per K, and the baseline), write metrics and figures."""
+    from tqdm import tqdm
+
+    from .learning.checkpoint import CheckpointError
+    from .learning.experiment import run_experiment
+    from .learning.networks import GridSizeError
+    from .learning.trainer import resolve_device
+    dataset = _load_dataset(args.data)
+    config = _train_config(args)
+    if args.iterations < 1:
+        raise CommandError('--iterations must be at least 1')
+    try:
+        device = str(resolve_device(args.device))
+    except ValueError as exc:
+        raise CommandError(str(exc))
+    total = args.iterations * (len(args.inner_steps) + bool(args.baseline))
+    bar = tqdm(total=total, desc='LEARCH iterations', unit='it')
+
+    def progress(name, row):
+        bar.update(1)
+        bar.set_postfix(run=name, val_loss=f'{row["val_loss"]:.4f}')
+    try:
+        runs = run_experiment(dataset, config, args.inner_steps, args.iterations, args.out,
+                              resume=args.resume, baseline=args.baseline == 'single_step',
+                              device=device, progress=progress)
+    except (CheckpointError, GridSizeError, FileExistsError, ValueError) as exc:
+        raise CommandError(str(exc))
+    finally:
+        bar.close()
+    _training_figures(runs, dataset, args.out, device)
+    for name, (cfg, history) in runs.items():
+        last = history[-1]
+        print(f'{name}: {last["iteration"]} iterations, val_loss {history[0]["val_loss"]:.4f} '
+              f'-> {last["val_loss"]:.4f}, cost ratio {last["cost_ratio"]:.3f}, '
+              f'success {last["success_rate"]:.3f}, {last["planner_calls"]} planner calls, '
+              f'{last["wall_seconds"]:.0f} s')
+    print(f'wrote {os.path.join(args.out, "metrics.csv")} and figures in {args.out}')
+    return 0
+
+
+def _training_figures(runs, dataset, out, device):
+    from .learning.checkpoint import load_checkpoint
+    from .learning.experiment import checkpoint_path
+    from .plotting import save_cost_comparison, save_learning_curves
+    save_learning_curves(runs, 'iteration', 'LEARCH iterations',
+                         os.path.join(out, 'figure1.png'))
+    save_learning_curves(runs, 'planner_calls', 'planner calls (training)',
+                         os.path.join(out, 'figure1_planner_calls.png'))
+    save_learning_curves(runs, 'wall_seconds', 'wall-clock seconds (training)',
+                         os.path.join(out, 'figure1_wall_clock.png'))
+    best = max((n for n in runs if n != 'single_step'),
+               key=lambda n: runs[n][0].inner_steps, default='single_step')
+    costs, val = _held_out_costs(load_checkpoint(checkpoint_path(out, best)), dataset, device)
+    shown = list(range(min(3, val.n_scenes)))
+    save_cost_comparison(val.occupancy[shown], val.true_cost[shown], costs[shown],
+                         os.path.join(out, 'costmaps.png'),
+                         demos=[[val.demo(d) for d in val.demos_of(s)[:4]] for s in shown])
+
+
+def _held_out_costs(state, dataset, device, scenes='validation'):
+    """Return (learned costs [N, H, W], the data set they are for) of a checkpoint."""
+    import torch
+
+    from .learning.encoding import encode_occupancy
+    from .learning.trainer import data_fingerprint, network_from_checkpoint
+    from .worlds import split_scenes
+    net, config = network_from_checkpoint(state, dataset.occupancy.shape[1], device)
+    if scenes == 'validation' and state['data'] == data_fingerprint(dataset):
+        _, val = split_scenes(dataset.n_scenes, config.validation_fraction, config.split_seed)
+        dataset = dataset.subset(val)
+    inputs = torch.from_numpy(encode_occupancy(dataset.occupancy)).to(device)
+    with torch.no_grad():
+        costs = np.concatenate([net(inputs[k:k + 256]).double().cpu().numpy()
+                                for k in range(0, len(inputs), 256)])
+    return costs, dataset
+
+
+def cmd_evaluate(args) -> int:
+    """Print a checkpoint's held-out metrics as a table and JSON."""
+    from .learning.checkpoint import CheckpointError, load_checkpoint
+    from .learning.functional_gradient import margin_map
+    from .learning.metrics import evaluate
+    from .learning.trainer import TrainConfig
+    dataset = _load_dataset(args.data)
+    try:
+        state = load_checkpoint(args.checkpoint)
+        costs, held_out = _held_out_costs(state, dataset, args.device, args.scenes)
+        config = TrainConfig.from_dict(dict(state['config']))
+    except CheckpointError as exc:
+        raise CommandError(str(exc))
+    shape = held_out.occupancy.shape[1:]
+    margins = np.stack([margin_map(held_out.demo(d), shape, config.margin_scale,
+                                   config.margin_sigma) for d in range(held_out.n_demos)])
+    metrics = evaluate(costs, margins, held_out, config.augmented_floor)
+    metrics.update({'scenes': held_out.n_scenes, 'demonstrations': held_out.n_demos,
+                    'iteration': int(state['iteration']), 'model': config.model})
+    for key, value in metrics.items():
+        print(f'{key:>18}  {value:.4f}' if isinstance(value, float) else f'{key:>18}  {value}')
+    print(json.dumps(metrics))
+    return 0
+
+
 def demo_cost_map(size: int, seed: int) -> np.ndarray:
     """Return a smooth random cost map [size, size] in 1..10 with round obstacles (inf)."""
     from scipy.ndimage import gaussian_filter
@@ -169,6 +298,43 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--scene', type=int, default=0)
     p.add_argument('--png', required=True)
     p.set_defaults(func=cmd_show)
+
+    from .learning.networks import NETWORKS
+    p = sub.add_parser('train', help='train Deep-LEARCH (one run per K) and the baseline')
+    p.add_argument('--data', required=True, help='a data set .npz (deep-learch generate)')
+    p.add_argument('--model', default='conv_deconv_linear', choices=NETWORKS)
+    p.add_argument('--inner-steps', type=_inner_steps, default=[100],
+                   help='K, CNN training steps per LEARCH iteration, comma-separated')
+    p.add_argument('--iterations', type=int, default=30)
+    p.add_argument('--out', required=True, help='folder for checkpoints, CSV and figures')
+    p.add_argument('--resume', action='store_true', help='continue runs from checkpoints')
+    p.add_argument('--baseline', choices=['single_step'], help='also train the K=1 baseline')
+    p.add_argument('--device', default='auto', help='auto (CUDA when present), cpu or cuda')
+    p.add_argument('--width', type=int, default=32, help='channels per layer')
+    p.add_argument('--batch-scenes', type=int, default=32)
+    p.add_argument('--lr', type=float, default=1e-3)
+    p.add_argument('--proximal', type=float, default=1e-3, help='lambda1')
+    p.add_argument('--weight-decay', type=float, default=1e-5, help='lambda2')
+    p.add_argument('--eta', type=float, default=0.1, help='functional gradient step size')
+    p.add_argument('--eta-schedule', default='constant', choices=['constant', 'inverse'])
+    p.add_argument('--eta-m', type=float, default=10.0, help="m of the 'inverse' schedule")
+    p.add_argument('--linear', action='store_true',
+                   help='regress costs, not log-costs (no exponentiated gradient)')
+    p.add_argument('--margin-scale', type=float, default=1.0, help='a of the margin loss')
+    p.add_argument('--margin-sigma', type=float, default=2.0, help='s of the margin loss, cells')
+    p.add_argument('--validation-fraction', type=float, default=0.2)
+    p.add_argument('--reset-each-iteration', action='store_true',
+                   help='re-initialise the CNN every iteration (ablation)')
+    p.add_argument('--seed', type=int, default=0)
+    p.set_defaults(func=cmd_train)
+
+    p = sub.add_parser('evaluate', help="print a checkpoint's held-out metrics")
+    p.add_argument('--checkpoint', required=True)
+    p.add_argument('--data', required=True)
+    p.add_argument('--scenes', default='validation', choices=['validation', 'all'],
+                   help="the checkpoint's validation scenes (if trained on this file) or all")
+    p.add_argument('--device', default='cpu')
+    p.set_defaults(func=cmd_evaluate)
 
     p = sub.add_parser('plan', help='plan one query with Field D*')
     p.add_argument('--cost', required=True, help='cost map, .npy [H, W]; inf = obstacle')

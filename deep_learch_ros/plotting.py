@@ -75,3 +75,53 @@ def save_scene(dataset, scene: int, out: str):
     fig.tight_layout()
     fig.savefig(out, dpi=100)
     plt.close(fig)
+
+
+def save_learning_curves(runs: dict, x_key: str, x_label: str, out: str,
+                         y_key: str = 'val_loss', y_label: str = 'validation LEARCH loss'):
+    """
+    Write a PNG of ``y_key`` against ``x_key``, one curve per run.
+
+    ``runs`` maps a run's name to (config, history rows).
+    """
+    fig, ax = plt.subplots(figsize=(6.4, 4.4))
+    for name, (config, history) in runs.items():
+        if not history:
+            continue
+        xs = [row[x_key] for row in history]
+        ys = [row[y_key] for row in history]
+        label = 'single-step baseline (K=1)' if name == 'single_step' else \
+            f'CNN training steps: {config.inner_steps:,}'
+        ax.plot(xs, ys, '--' if name == 'single_step' else '-', marker='.', label=label)
+    ax.set_xlabel(x_label)
+    ax.set_ylabel(y_label)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+
+
+def save_cost_comparison(occupancy, true_cost, learned, out: str, demos=None, plans=None):
+    """
+    Write a PNG of N scenes as rows: occupancy, true cost, learned cost [N, H, W].
+
+    ``demos`` and ``plans``, if given, are per-scene lists of paths drawn on the
+    true cost (demonstrations, white) and on the learned cost (planned, red).
+    """
+    n = len(occupancy)
+    fig, axes = plt.subplots(n, 3, figsize=(11, 3.4 * n), squeeze=False)
+    for k in range(n):
+        draw_occupancy(axes[k, 0], occupancy[k])
+        image = draw_grid(axes[k, 1], true_cost[k].astype(float), 'true cost')
+        fig.colorbar(image, ax=axes[k, 1], fraction=0.046)
+        image = draw_grid(axes[k, 2], learned[k], 'learned cost')
+        fig.colorbar(image, ax=axes[k, 2], fraction=0.046)
+        for path in (demos[k] if demos is not None else []):
+            draw_path(axes[k, 1], path, 'white')
+            draw_path(axes[k, 2], path, 'white')
+        for path in (plans[k] if plans is not None else []):
+            draw_path(axes[k, 2], path, 'tab:red')
+    fig.tight_layout()
+    fig.savefig(out, dpi=90)
+    plt.close(fig)

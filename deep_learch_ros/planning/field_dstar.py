@@ -406,6 +406,13 @@ def _point_value(padded, values, qx, qy, gx, gy, cand):
 
 
 @numba.njit(cache=True, nogil=True)
+def _was_visited(visited, i, j):
+    if 0 <= i < visited.shape[0] and 0 <= j < visited.shape[1]:
+        return visited[i, j]
+    return False
+
+
+@numba.njit(cache=True, nogil=True)
 def extract_path(padded, values, sx, sy, gx, gy, out):
     """
     Follow the interpolated values from (sx, sy) to the goal.
@@ -423,6 +430,9 @@ def extract_path(padded, values, sx, sy, gx, gy, out):
     cap = out.shape[0]
     cand = np.empty((32, 4))
     ahead = np.empty((32, 4))
+    # Nodes the path has passed: never moved to again, so the path cannot cycle
+    # between nodes whose interpolated values the lookahead does not confirm.
+    visited = np.zeros((h + 1, w + 1), dtype=np.bool_)
     px = sx
     py = sy
     out[0, 0] = sx
@@ -443,6 +453,7 @@ def extract_path(padded, values, sx, sy, gx, gy, out):
             j = int(px)
             if values[i + 1, j + 1] == np.inf:
                 return n, np.inf, NO_PATH
+            visited[i, j] = True
             if step == 0:
                 start_value = values[i + 1, j + 1]
             if _near_goal(px, py, gx, gy):
@@ -458,13 +469,15 @@ def extract_path(padded, values, sx, sy, gx, gy, out):
                 g2v = values[s2i + 1, s2j + 1]
                 c = padded[i + _CELL_C[k, 0] + 1, j + _CELL_C[k, 1] + 1]
                 b = padded[i + _CELL_B[k, 0] + 1, j + _CELL_B[k, 1] + 1]
+                s1_free = not _was_visited(visited, s1i, s1j)
+                s2_free = not _was_visited(visited, s2i, s2j)
                 # The plain 8-connected moves, exact.
                 v = min(c, b) + g1v
-                if v < best:
+                if v < best and s1_free:
                     best = v
                     qx, qy, q2x, q2y = float(s1j), float(s1i), np.nan, np.nan
                 v = c * SQRT2 + g2v
-                if v < best:
+                if v < best and s2_free:
                     best = v
                     qx, qy, q2x, q2y = float(s2j), float(s2i), np.nan, np.nan
                 v, kind, t = compute_cost(g1v, g2v, c, b)
@@ -476,7 +489,7 @@ def extract_path(padded, values, sx, sy, gx, gy, out):
                     if v < best:
                         best = v
                         qx, qy, q2x, q2y = x, y, np.nan, np.nan
-                elif kind == 4 and v < best:
+                elif kind == 4 and v < best and s2_free:
                     best = v
                     qx = _snap(j + t * (s1j - j))
                     qy = _snap(i + t * (s1i - i))
@@ -487,7 +500,12 @@ def extract_path(padded, values, sx, sy, gx, gy, out):
                 x = cand[m, 1]
                 y = cand[m, 2]
                 v = cand[m, 0]
-                if not ((x == gx and y == gy) or _is_node(x, y)):
+                if x == gx and y == gy:
+                    pass
+                elif _is_node(x, y):
+                    if _was_visited(visited, int(y), int(x)):
+                        continue
+                else:
                     v = cand[m, 3] + _point_value(padded, values, x, y, gx, gy, ahead)
                 if v < best:
                     best = v
@@ -497,7 +515,7 @@ def extract_path(padded, values, sx, sy, gx, gy, out):
                 # A start off the nodes: its value by the same rule as the moves.
                 start_value = best
         if best == np.inf:
-            return n, np.inf, NO_PATH
+            return n, start_value, NO_PATH if step == 0 else EXTRACTION_FAILED
         if qx == px and qy == py and not (q2x == q2x):
             return n, start_value, EXTRACTION_FAILED
         if qx != px or qy != py:
@@ -518,10 +536,94 @@ def extract_path(padded, values, sx, sy, gx, gy, out):
 
 
 @numba.njit(cache=True, nogil=True)
+def descend_path(padded, values, sx, sy, gx, gy, out):
+    """
+    Fallback extraction: steepest descent of the node values over 8-connected moves.
+
+    Every node value the search sets comes from a neighbour of strictly lower
+    value reached by an axis or diagonal move through a free cell (kinds 1 to 4
+    of :func:`compute_cost` all end at such a neighbour), or from the straight
+    segment to the goal (a seed). So moving to the neighbour minimising
+    ``step + value`` among lower ones always ends, at a seeded node, from which
+    the path goes straight to the goal. Used only when :func:`extract_path`
+    fails (a cycle of interpolated values the lookahead does not confirm).
+    Returns (n_points, status).
+    """
+    h = padded.shape[0] - 2
+    w = padded.shape[1] - 2
+    cap = out.shape[0]
+    out[0, 0] = sx
+    out[0, 1] = sy
+    n = 1
+    px, py = sx, sy
+    if not _is_node(px, py):
+        # Into the best corner of the cells around the start.
+        best = np.inf
+        r0, r1, c0, c1 = _touching_cells(px, py, h, w)
+        for r in range(r0, r1 + 2):
+            for c in range(c0, c1 + 2):
+                v = segment_cost(padded, px, py, float(c), float(r)) + values[r + 1, c + 1]
+                if v < best:
+                    best = v
+                    qx, qy = float(c), float(r)
+        if _near_goal(px, py, gx, gy) and segment_cost(padded, px, py, gx, gy) <= best:
+            out[1, 0] = gx
+            out[1, 1] = gy
+            return 2, OK
+        if best == np.inf:
+            return n, NO_PATH
+        out[n, 0] = qx
+        out[n, 1] = qy
+        n += 1
+        px, py = qx, qy
+    for _ in range((h + 1) * (w + 1) + 1):
+        i = int(py)
+        j = int(px)
+        g = values[i + 1, j + 1]
+        if g == np.inf:
+            return n, NO_PATH
+        if n >= cap:
+            return n, BUFFER_FULL
+        if _near_goal(px, py, gx, gy) and segment_cost(padded, px, py, gx, gy) <= g * (1 + 1e-12):
+            if px != gx or py != gy:
+                out[n, 0] = gx
+                out[n, 1] = gy
+                n += 1
+            return n, OK
+        best = np.inf
+        for m in range(8):
+            di = _DIRS[m, 0]
+            dj = _DIRS[m, 1]
+            gn = values[i + di + 1, j + dj + 1]
+            if gn >= g:
+                continue
+            if di == 0 or dj == 0:
+                # Axis move: the cheaper of the two cells beside the edge.
+                if di == 0:
+                    step = min(padded[i, j + min(dj, 0) + 1], padded[i + 1, j + min(dj, 0) + 1])
+                else:
+                    step = min(padded[i + min(di, 0) + 1, j], padded[i + min(di, 0) + 1, j + 1])
+            else:
+                step = SQRT2 * padded[i + min(di, 0) + 1, j + min(dj, 0) + 1]
+            if step + gn < best:
+                best = step + gn
+                qx, qy = float(j + dj), float(i + di)
+        if best == np.inf:
+            return n, EXTRACTION_FAILED
+        out[n, 0] = qx
+        out[n, 1] = qy
+        n += 1
+        px, py = qx, qy
+    return n, EXTRACTION_FAILED
+
+
+@numba.njit(cache=True, nogil=True)
 def _plan_one(padded, sx, sy, gx, gy, out, work):
     """Search and extraction for one problem: (n_points, value, cost, status)."""
     values = search_into(padded, gx, gy, work).reshape(padded.shape[0] + 1, padded.shape[1] + 1)
     n, value, status = extract_path(padded, values, sx, sy, gx, gy, out)
+    if status == EXTRACTION_FAILED:
+        n, status = descend_path(padded, values, sx, sy, gx, gy, out)
     cost = polyline_cost(padded, out[:n]) if status == OK else np.inf
     return n, value, cost, status
 

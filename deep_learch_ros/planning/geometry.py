@@ -201,3 +201,70 @@ def cell_lengths(path, shape, cost: np.ndarray = None) -> np.ndarray:
     out = np.zeros((h, w))
     accumulate_cell_lengths(padded, _as_path(path), out)
     return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _lengths_per_map(padded, points, offsets, map_index, sign, out, touched):
+    """Add ``sign[b]`` x the cell lengths of path b to ``out[map_index[b]]``."""
+    h = out.shape[1]
+    w = out.shape[2]
+    scratch = np.zeros((h, w))
+    for b in range(map_index.shape[0]):
+        m = map_index[b]
+        path = points[offsets[b]:offsets[b + 1]]
+        scratch[:, :] = 0.0
+        accumulate_cell_lengths(padded[m], path, scratch)
+        for r in range(h):
+            for c in range(w):
+                if scratch[r, c] > 0.0:
+                    out[m, r, c] += sign[b] * scratch[r, c]
+                    touched[m, r, c] = True
+
+
+def signed_cell_lengths(costs: np.ndarray, points: np.ndarray, offsets: np.ndarray,
+                        map_index: np.ndarray, sign: np.ndarray):
+    """
+    Sum ``sign[b] * cell_lengths(path b)`` per map: returns (sums, touched) [M, H, W].
+
+    ``costs`` [M, H, W] decide which cell an edge-running piece belongs to (the
+    cheaper, as in :func:`cell_lengths`); path b is
+    ``points[offsets[b]:offsets[b + 1]]`` on map ``map_index[b]``; ``touched``
+    marks the cells some path passes through.
+    """
+    costs = np.asarray(costs, dtype=np.float64)
+    m, h, w = costs.shape
+    padded = np.full((m, h + 2, w + 2), np.inf)
+    padded[:, 1:-1, 1:-1] = costs
+    out = np.zeros((m, h, w))
+    touched = np.zeros((m, h, w), dtype=np.bool_)
+    _lengths_per_map(padded, np.ascontiguousarray(points, dtype=np.float64),
+                     np.ascontiguousarray(offsets, dtype=np.int64),
+                     np.ascontiguousarray(map_index, dtype=np.int64),
+                     np.ascontiguousarray(sign, dtype=np.float64), out, touched)
+    return out, touched
+
+
+@numba.njit(cache=True, nogil=True)
+def _costs_per_path(padded, points, offsets, map_index, out):
+    for b in range(map_index.shape[0]):
+        out[b] = polyline_cost(padded[map_index[b]], points[offsets[b]:offsets[b + 1]])
+
+
+def path_costs(costs: np.ndarray, points: np.ndarray, offsets: np.ndarray,
+               map_index: np.ndarray) -> np.ndarray:
+    """
+    Return the exact cost [B] of each flat-stored path b on ``costs[map_index[b]]``.
+
+    ``costs`` [M, H, W]; path b is ``points[offsets[b]:offsets[b + 1]]``; the
+    batched form of :func:`path_cost`.
+    """
+    from .field_dstar import validate_cost
+    costs = validate_cost(costs)
+    m, h, w = costs.shape
+    padded = np.full((m, h + 2, w + 2), np.inf)
+    padded[:, 1:-1, 1:-1] = costs
+    out = np.empty(len(offsets) - 1)
+    _costs_per_path(padded, np.ascontiguousarray(points, dtype=np.float64),
+                    np.ascontiguousarray(offsets, dtype=np.int64),
+                    np.ascontiguousarray(map_index, dtype=np.int64), out)
+    return out

@@ -1,0 +1,1 @@
+"""Deep-LEARCH (ROS-free): cost networks, functional-gradient trainer, metrics, checkpoints."""

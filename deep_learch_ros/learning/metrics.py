@@ -1,0 +1,113 @@
+"""Held-out metrics: LEARCH loss, true-cost ratio, path distances, success, rank correlation."""
+
+import numpy as np
+
+from .functional_gradient import augmented_costs
+from ..planning import plan_many
+from ..planning.field_dstar import OK
+from ..planning.geometry import path_costs
+
+
+def resample(path: np.ndarray, step: float = 0.25) -> np.ndarray:
+    """Return points [m, 2] every ``step`` cells along the polyline ``path`` [n, 2]."""
+    if len(path) == 1:
+        return path.copy()
+    seg = np.hypot(*np.diff(path, axis=0).T)
+    along = np.concatenate([[0.0], np.cumsum(seg)])
+    t = np.linspace(0.0, along[-1], max(int(np.ceil(along[-1] / step)) + 1, 2))
+    return np.stack([np.interp(t, along, path[:, 0]), np.interp(t, along, path[:, 1])], axis=1)
+
+
+def path_distances(a: np.ndarray, b: np.ndarray) -> tuple:
+    """
+    Return (mean, Hausdorff) distance in cells between polylines ``a`` and ``b``.
+
+    The mean is the average of the two directed mean nearest-point distances;
+    both on the paths resampled every quarter cell.
+    """
+    pa, pb = resample(a), resample(b)
+    d = np.hypot(pa[:, None, 0] - pb[None, :, 0], pa[:, None, 1] - pb[None, :, 1])
+    ab, ba = d.min(axis=1), d.min(axis=0)
+    return 0.5 * (ab.mean() + ba.mean()), max(ab.max(), ba.max())
+
+
+def rank_correlation(a: np.ndarray, b: np.ndarray) -> float:
+    """Return Spearman's rank correlation of two equal-size arrays (average ranks for ties)."""
+    def ranks(x):
+        order = np.argsort(x, kind='stable')
+        r = np.empty(len(x))
+        r[order] = np.arange(len(x))
+        # Average the ranks of ties.
+        _, inverse, counts = np.unique(x, return_inverse=True, return_counts=True)
+        sums = np.bincount(inverse, r)
+        return sums[inverse] / counts[inverse]
+    ra, rb = ranks(np.ravel(a)), ranks(np.ravel(b))
+    if ra.std() == 0 or rb.std() == 0:
+        return 0.0
+    return float(np.corrcoef(ra, rb)[0, 1])
+
+
+def demo_lengths(points: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    """Return the length [D] of each flat-stored polyline."""
+    seg = np.hypot(*np.diff(points, axis=0).T)
+    cum = np.concatenate([[0.0], np.cumsum(seg)])
+    return cum[offsets[1:] - 1] - cum[offsets[:-1]]
+
+
+def learch_losses(costs, margins, dataset, floor):
+    """
+    Return per-demonstration LEARCH losses (eq. 1) and the planning batch.
+
+    ``loss_d = C(demo_d) - min_xi (C(xi) - L_d(xi))`` on the learned costs
+    [N, H, W] of ``dataset``'s scenes, the min found by Field D* on the
+    loss-augmented cost ``max(c - l_d, floor)``.
+    """
+    aug = augmented_costs(costs, margins, dataset.demo_scene, floor)
+    starts = dataset.demo_points[dataset.demo_offsets[:-1]]
+    goals = dataset.demo_points[dataset.demo_offsets[1:] - 1]
+    batch = plan_many(aug, starts, goals)
+    demo_cost = path_costs(costs, dataset.demo_points, dataset.demo_offsets, dataset.demo_scene)
+    return demo_cost - batch.costs, batch
+
+
+def evaluate(costs: np.ndarray, margins: np.ndarray, dataset, floor: float) -> dict:
+    """
+    Return held-out metrics of learned costs [N, H, W] on ``dataset`` (its scenes).
+
+    ``val_loss``: the LEARCH loss per demonstration and unit demonstrated path
+    length, averaged. Then, planning on the learned cost without loss
+    augmentation: ``cost_ratio`` (true cost of the plan over the
+    demonstration's, mean over successes), ``mean_distance`` and
+    ``hausdorff`` (cells), ``success_rate`` (a path that enters no obstacle),
+    and ``rank_correlation`` of learned and true cost over free cells, mean
+    over scenes. ``planner_calls`` counts the plans made.
+    """
+    losses, _ = learch_losses(costs, margins, dataset, floor)
+    lengths = demo_lengths(dataset.demo_points, dataset.demo_offsets)
+    starts = dataset.demo_points[dataset.demo_offsets[:-1]]
+    goals = dataset.demo_points[dataset.demo_offsets[1:] - 1]
+    plans = plan_many(costs, starts, goals, map_index=dataset.demo_scene)
+    true = path_costs(dataset.true_cost, plans.points, plans.offsets, dataset.demo_scene)
+    ratios, means, hausdorffs, successes = [], [], [], []
+    for d in range(dataset.n_demos):
+        if plans.status[d] != OK:
+            successes.append(False)
+            continue
+        ok = np.isfinite(true[d])
+        successes.append(ok)
+        if ok:
+            ratios.append(true[d] / dataset.demo_cost[d])
+        mean, hausdorff = path_distances(plans.path(d), dataset.demo(d))
+        means.append(mean)
+        hausdorffs.append(hausdorff)
+    correlations = []
+    for s in range(dataset.n_scenes):
+        free = np.isfinite(dataset.true_cost[s])
+        correlations.append(rank_correlation(costs[s][free], dataset.true_cost[s][free]))
+    return {'val_loss': float(np.mean(losses / lengths)),
+            'cost_ratio': float(np.mean(ratios)) if ratios else float('inf'),
+            'success_rate': float(np.mean(successes)),
+            'mean_distance': float(np.mean(means)) if means else float('nan'),
+            'hausdorff': float(np.mean(hausdorffs)) if hausdorffs else float('nan'),
+            'rank_correlation': float(np.mean(correlations)),
+            'planner_calls': 2 * dataset.n_demos}

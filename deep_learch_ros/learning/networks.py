@@ -1,0 +1,160 @@
+"""
+The three cost networks of section 4 of the paper.
+
+Each maps an encoded occupancy grid [B, C, H, W] to a positive cost per cell
+[B, H, W]. BatchNorm and PReLU follow every layer but the last; the last
+layer's output ``z`` becomes ``softplus(z) + floor``, a cost never below
+``floor`` (so loss-augmented costs stay plannable).
+
+* ``conv_only``: six 3x3 convolutions at full resolution.
+* ``conv_deconv``: four 3x3 convolutions, each followed by 2x max-pooling; a
+  1x1 convolution at the bottleneck; four stride-2 deconvolutions back up.
+  The grid side must be divisible by 16.
+* ``conv_deconv_linear`` (the paper's Figure 1 network): three stride-2 3x3
+  convolutions; two fully connected layers at the bottleneck, so information
+  crosses the whole image; three stride-2 deconvolutions. The grid side must
+  be divisible by 8, and the fully connected layers are built for one size.
+"""
+
+import torch
+from torch import nn
+import torch.nn.functional as F
+
+NETWORKS = ('conv_only', 'conv_deconv', 'conv_deconv_linear')
+
+
+class GridSizeError(ValueError):
+    """A network cannot take a grid of this size."""
+
+
+def _block(layer: nn.Module, channels: int) -> nn.Sequential:
+    return nn.Sequential(layer, nn.BatchNorm2d(channels), nn.PReLU(channels))
+
+
+class CostNetwork(nn.Module):
+    """
+    Base class: a body producing one channel ``z``, then the positive cost head.
+
+    Head ``'softplus'``: ``softplus(z) + floor``; head ``'exp'``: ``exp(z)``
+    (``z`` clamped to [-12, 12]), for learning in log space, where ``z`` is the
+    log-cost (:meth:`log_cost`).
+    """
+
+    def __init__(self, floor: float, head: str = 'softplus'):
+        super().__init__()
+        if head not in ('softplus', 'exp'):
+            raise ValueError(f"head must be 'softplus' or 'exp', got {head!r}")
+        self.floor = float(floor)
+        self.head = head
+
+    def check_size(self, height: int, width: int) -> None:
+        """Raise :class:`GridSizeError` if the network cannot take an H x W grid."""
+
+    def body(self, x: torch.Tensor) -> torch.Tensor:
+        raise NotImplementedError
+
+    def log_cost(self, x: torch.Tensor) -> torch.Tensor:
+        """Return log-costs [B, H, W] for inputs [B, C, H, W]."""
+        if self.head == 'exp':
+            self.check_size(x.shape[-2], x.shape[-1])
+            return self.body(x)[:, 0].clamp(-12.0, 12.0)
+        return torch.log(self.forward(x))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """Return costs [B, H, W] for inputs [B, C, H, W]."""
+        self.check_size(x.shape[-2], x.shape[-1])
+        if self.head == 'exp':
+            return torch.exp(self.body(x)[:, 0].clamp(-12.0, 12.0))
+        return F.softplus(self.body(x)[:, 0]) + self.floor
+
+
+class ConvOnly(CostNetwork):
+    """Six 3x3 convolutions, resolution constant."""
+
+    def __init__(self, in_channels: int, width: int = 32, floor: float = 0.05,
+                 head: str = 'softplus'):
+        super().__init__(floor, head)
+        layers = [_block(nn.Conv2d(in_channels, width, 3, padding=1), width)]
+        layers += [_block(nn.Conv2d(width, width, 3, padding=1), width) for _ in range(4)]
+        layers += [nn.Conv2d(width, 1, 3, padding=1)]
+        self.net = nn.Sequential(*layers)
+
+    def body(self, x):
+        return self.net(x)
+
+
+class ConvDeconv(CostNetwork):
+    """Four conv + 2x max-pool stages, a 1x1 bottleneck, four deconvolutions."""
+
+    def __init__(self, in_channels: int, width: int = 32, floor: float = 0.05,
+                 head: str = 'softplus'):
+        super().__init__(floor, head)
+        down, c_in = [], in_channels
+        for _ in range(4):
+            down += [_block(nn.Conv2d(c_in, width, 3, padding=1), width), nn.MaxPool2d(2)]
+            c_in = width
+        self.down = nn.Sequential(*down)
+        self.bottleneck = _block(nn.Conv2d(width, width, 1), width)
+        up = [_block(nn.ConvTranspose2d(width, width, 4, stride=2, padding=1), width)
+              for _ in range(3)]
+        up += [nn.ConvTranspose2d(width, 1, 4, stride=2, padding=1)]
+        self.up = nn.Sequential(*up)
+
+    def check_size(self, height, width):
+        if height % 16 or width % 16:
+            raise GridSizeError(f'conv_deconv needs grid sides divisible by 16 (four 2x '
+                                f'poolings), got {height}x{width}')
+
+    def body(self, x):
+        return self.up(self.bottleneck(self.down(x)))
+
+
+class ConvDeconvLinear(CostNetwork):
+    """Three stride-2 convolutions, two fully connected layers, three deconvolutions."""
+
+    def __init__(self, in_channels: int, size: int, width: int = 32, hidden: int = 256,
+                 floor: float = 0.05, head: str = 'softplus'):
+        super().__init__(floor, head)
+        if size % 8 or size < 8:
+            raise GridSizeError(f'conv_deconv_linear needs a grid side divisible by 8 (three '
+                                f'stride-2 convolutions), got {size}')
+        self.size = size
+        self.down = nn.Sequential(
+            _block(nn.Conv2d(in_channels, width, 3, stride=2, padding=1), width),
+            _block(nn.Conv2d(width, width, 3, stride=2, padding=1), width),
+            _block(nn.Conv2d(width, width, 3, stride=2, padding=1), width))
+        self.bottom = size // 8
+        features = width * self.bottom ** 2
+        self.linear = nn.Sequential(
+            nn.Linear(features, hidden), nn.BatchNorm1d(hidden), nn.PReLU(hidden),
+            nn.Linear(hidden, features), nn.BatchNorm1d(features), nn.PReLU(features))
+        self.up = nn.Sequential(
+            _block(nn.ConvTranspose2d(width, width, 4, stride=2, padding=1), width),
+            _block(nn.ConvTranspose2d(width, width, 4, stride=2, padding=1), width),
+            nn.ConvTranspose2d(width, 1, 4, stride=2, padding=1))
+        self.width = width
+
+    def check_size(self, height, width):
+        if (height, width) != (self.size, self.size):
+            raise GridSizeError(f'this conv_deconv_linear network was built for '
+                                f'{self.size}x{self.size} grids, got {height}x{width}')
+
+    def body(self, x):
+        z = self.down(x)
+        z = self.linear(z.flatten(1)).view(-1, self.width, self.bottom, self.bottom)
+        return self.up(z)
+
+
+def build_network(name: str, in_channels: int, size: int, width: int = 32,
+                  floor: float = 0.05, head: str = 'softplus') -> CostNetwork:
+    """Build network ``name`` (one of :data:`NETWORKS`) for size x size grids."""
+    if name == 'conv_only':
+        net = ConvOnly(in_channels, width, floor, head)
+    elif name == 'conv_deconv':
+        net = ConvDeconv(in_channels, width, floor, head)
+    elif name == 'conv_deconv_linear':
+        net = ConvDeconvLinear(in_channels, size, width, floor=floor, head=head)
+    else:
+        raise ValueError(f'unknown network {name!r}; expected one of {", ".join(NETWORKS)}')
+    net.check_size(size, size)
+    return net

@@ -1,0 +1,323 @@
+"""
+The Deep-LEARCH trainer (appendix of the paper, eqs. 2 to 5) and the single-step baseline.
+
+One LEARCH iteration t:
+
+1. the network's cost ``c`` for every training scene (one batched forward pass);
+2. for every training demonstration d, the loss-augmented Field D* plan on
+   ``max(c - l_d, augmented_floor)`` from its start to its goal (one batch, all cores);
+3. functional-gradient targets ``c + eta_t (len_plan - len_demo)`` on the cells
+   some path touched (:mod:`.functional_gradient`);
+4. the projection: ``inner_steps`` (K) Adam steps on batches of ``batch_scenes``
+   scenes, minimising the masked squared error plus
+   ``proximal/2 |w - w_t|^2 + weight_decay/2 |w|^2``, warm-started from ``w_t``.
+
+The single-step Deep-IRL baseline is the same loop with K = 1: one backprop step
+per planning round, whose gradient at ``w_t`` is the max-margin subgradient
+``eta sum_x (len_demo(x) - len_plan(x)) dc(x)/dw``.
+
+Everything random comes from ``seed``: the network's initialisation (torch) and
+the projection's batches (a numpy generator whose state is checkpointed), so a
+run resumed from its checkpoint continues exactly as an uninterrupted one.
+"""
+
+from dataclasses import asdict, dataclass, fields
+import time
+
+import numpy as np
+import torch
+
+from .checkpoint import CheckpointError
+from .encoding import CHANNELS, encode_occupancy
+from .functional_gradient import augmented_costs, margin_map, regression_targets
+from .metrics import demo_lengths, evaluate
+from .networks import build_network, NETWORKS
+from ..planning import plan_many
+from ..planning.geometry import path_costs
+from ..worlds.dataset import split_scenes
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Every setting of a Deep-LEARCH run, with the defaults the README lists."""
+
+    model: str = 'conv_deconv_linear'
+    width: int = 32
+    inner_steps: int = 100
+    batch_scenes: int = 32
+    learning_rate: float = 1e-3
+    proximal: float = 1e-3
+    weight_decay: float = 1e-5
+    eta: float = 0.1
+    #: 'constant', or 'inverse': eta_t = eta * eta_m / (t + eta_m), i.e. r / (t + m).
+    eta_schedule: str = 'constant'
+    eta_m: float = 10.0
+    #: Learn in log space (exponentiated functional gradient, c = exp(f)): the
+    #: targets are log c + eta (len_plan - len_demo); else c + eta (...), clamped.
+    exponentiated: bool = True
+    margin_scale: float = 1.0
+    margin_sigma: float = 2.0
+    cost_floor: float = 0.05
+    augmented_floor: float = 0.05
+    validation_fraction: float = 0.2
+    split_seed: int = 0
+    seed: int = 0
+    #: Re-initialise the network every iteration (an ablation; the paper warm-starts).
+    reset_each_iteration: bool = False
+
+    def __post_init__(self):
+        problems = []
+        if self.model not in NETWORKS:
+            problems.append(f'model must be one of {", ".join(NETWORKS)}')
+        for name in ('width', 'inner_steps'):
+            if getattr(self, name) < 1:
+                problems.append(f'{name} must be at least 1')
+        if self.batch_scenes < 2:
+            problems.append('batch_scenes must be at least 2 (BatchNorm needs a batch)')
+        for name in ('learning_rate', 'eta', 'eta_m', 'margin_sigma', 'cost_floor',
+                     'augmented_floor'):
+            if not getattr(self, name) > 0:
+                problems.append(f'{name} must be positive')
+        for name in ('proximal', 'weight_decay', 'margin_scale'):
+            if not getattr(self, name) >= 0:
+                problems.append(f'{name} must be non-negative')
+        if self.eta_schedule not in ('constant', 'inverse'):
+            problems.append("eta_schedule must be 'constant' or 'inverse'")
+        if not 0 < self.validation_fraction < 1:
+            problems.append('validation_fraction must lie in (0, 1)')
+        if problems:
+            raise ValueError('invalid training configuration: ' + '; '.join(problems))
+
+    @classmethod
+    def from_dict(cls, values: dict) -> 'TrainConfig':
+        """Build a config from a dict, refusing unknown keys."""
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(values) - known)
+        if unknown:
+            raise ValueError(f'unknown training settings: {", ".join(unknown)}')
+        return cls(**values)
+
+    def eta_at(self, t: int) -> float:
+        """Return the functional-gradient step size of iteration t (0-based)."""
+        if self.eta_schedule == 'inverse':
+            return self.eta * self.eta_m / (t + self.eta_m)
+        return self.eta
+
+
+def data_fingerprint(dataset) -> dict:
+    """Return what identifies a data set: kind, sizes, seed and a checksum of its demos."""
+    return {'kind': dataset.kind, 'n_scenes': int(dataset.n_scenes),
+            'size': list(dataset.occupancy.shape[1:]), 'seed': int(dataset.params['seed']),
+            'n_demos': int(dataset.n_demos),
+            'demo_cost_sum': float(np.round(dataset.demo_cost.sum(), 6))}
+
+
+def resolve_device(name: str) -> torch.device:
+    """Map 'auto' to CUDA when present, else CPU; refuse CUDA when there is none."""
+    if name == 'auto':
+        return torch.device('cuda' if torch.cuda.is_available() else 'cpu')
+    if name.startswith('cuda') and not torch.cuda.is_available():
+        raise ValueError('--device cuda was asked for, but torch sees no CUDA device')
+    return torch.device(name)
+
+
+class _Split:
+    """One side of the split: its scenes, network inputs and margin maps."""
+
+    def __init__(self, dataset, config, device):
+        self.data = dataset
+        self.inputs = torch.from_numpy(encode_occupancy(dataset.occupancy)).to(device)
+        shape = dataset.occupancy.shape[1:]
+        self.margins = np.stack([
+            margin_map(dataset.demo(d), shape, config.margin_scale, config.margin_sigma)
+            for d in range(dataset.n_demos)]) if dataset.n_demos else np.empty((0, *shape))
+        self.starts = dataset.demo_points[dataset.demo_offsets[:-1]]
+        self.goals = dataset.demo_points[dataset.demo_offsets[1:] - 1]
+        self.lengths = demo_lengths(dataset.demo_points, dataset.demo_offsets)
+
+
+class LearchTrainer:
+    """Deep-LEARCH on one data set: :meth:`run` or :meth:`step`; checkpoints via :meth:`state`."""
+
+    def __init__(self, dataset, config: TrainConfig, device: str = 'cpu'):
+        self.config = config
+        self.device = resolve_device(device)
+        size = dataset.occupancy.shape[1]
+        if dataset.occupancy.shape[2] != size:
+            raise ValueError('the networks take square grids, got '
+                             f'{dataset.occupancy.shape[1:]}')
+        train, val = split_scenes(dataset.n_scenes, config.validation_fraction,
+                                  config.split_seed)
+        self.fingerprint = data_fingerprint(dataset)
+        self.train = _Split(dataset.subset(train), config, self.device)
+        self.val = _Split(dataset.subset(val), config, self.device)
+        if self.train.data.n_demos == 0:
+            raise ValueError('the training split has no demonstrations')
+        torch.manual_seed(config.seed)
+        self.net = self._new_network(size)
+        self.rng = np.random.default_rng(config.seed)
+        self.iteration = 0
+        self.history = []
+
+    def _new_network(self, size):
+        cfg = self.config
+        return build_network(cfg.model, len(CHANNELS), size, cfg.width, cfg.cost_floor,
+                             head='exp' if cfg.exponentiated else 'softplus').to(self.device)
+
+    # ------------------------------------------------------------------ costs
+    @torch.no_grad()
+    def costs(self, inputs: torch.Tensor, batch: int = 256) -> np.ndarray:
+        """Return the network's costs [N, H, W] (float64) for inputs [N, C, H, W], eval mode."""
+        self.net.eval()
+        out = [self.net(inputs[k:k + batch]).double().cpu().numpy()
+               for k in range(0, len(inputs), batch)]
+        return np.concatenate(out)
+
+    # ------------------------------------------------------------- iteration
+    def project(self, targets: np.ndarray, mask: np.ndarray) -> float:
+        """Run the K Adam steps of eq. 5 on (targets, mask) [N, H, W]; return the last loss."""
+        cfg = self.config
+        params = list(self.net.parameters())
+        anchor = [p.detach().clone() for p in params]
+        optimiser = torch.optim.Adam(params, lr=cfg.learning_rate)
+        target = torch.from_numpy(targets).to(self.device)
+        keep = torch.from_numpy(mask).to(self.device)
+        n = len(target)
+        batch = min(cfg.batch_scenes, n)
+        self.net.train()
+        loss_value = float('nan')
+        for _ in range(cfg.inner_steps):
+            idx = torch.from_numpy(self.rng.choice(n, size=batch, replace=False))
+            m = keep[idx]
+            if not bool(m.any()):
+                continue
+            x = self.train.inputs[idx.to(self.device)]
+            pred = self.net.log_cost(x) if cfg.exponentiated else self.net(x)
+            loss = 0.5 * ((pred - target[idx])[m] ** 2).mean()
+            total = loss
+            if cfg.proximal:
+                total = total + 0.5 * cfg.proximal * sum(((p - a) ** 2).sum()
+                                                         for p, a in zip(params, anchor))
+            if cfg.weight_decay:
+                total = total + 0.5 * cfg.weight_decay * sum((p ** 2).sum() for p in params)
+            optimiser.zero_grad(set_to_none=True)
+            total.backward()
+            optimiser.step()
+            loss_value = float(loss.detach())
+        return loss_value
+
+    def masked_loss(self, targets: np.ndarray, mask: np.ndarray) -> float:
+        """
+        Return the masked regression loss ``1/2 mean (y - c)^2`` over D, eval mode.
+
+        (``log c`` in place of ``c`` when learning in log space.)
+        """
+        pred = self.costs(self.train.inputs)
+        if self.config.exponentiated:
+            pred = np.log(pred)
+        return float(0.5 * ((pred - targets)[mask] ** 2).mean())
+
+    def _record(self, extra: dict) -> dict:
+        t0 = time.perf_counter()
+        metrics = evaluate(self.costs(self.val.inputs), self.val.margins, self.val.data,
+                           self.config.augmented_floor)
+        previous = self.history[-1] if self.history else {}
+        row = {'iteration': self.iteration,
+               'planner_calls': previous.get('planner_calls', 0) + extra.pop('plans', 0),
+               'wall_seconds': previous.get('wall_seconds', 0.0) + extra.pop('seconds', 0.0),
+               **extra, **{k: v for k, v in metrics.items() if k != 'planner_calls'},
+               'val_planner_calls': metrics['planner_calls'],
+               'eval_seconds': time.perf_counter() - t0}
+        self.history.append(row)
+        return row
+
+    def step(self) -> dict:
+        """Run one LEARCH iteration, then evaluate on the validation scenes; return the row."""
+        if not self.history:
+            self._record({'train_loss': float('nan'), 'plan_seconds': 0.0,
+                          'target_seconds': 0.0, 'projection_seconds': 0.0,
+                          'regression_loss': float('nan')})
+        cfg = self.config
+        data = self.train.data
+        t0 = time.perf_counter()
+        costs = self.costs(self.train.inputs)
+        aug = augmented_costs(costs, self.train.margins, data.demo_scene, cfg.augmented_floor)
+        plans = plan_many(aug, self.train.starts, self.train.goals)
+        t1 = time.perf_counter()
+        demo_costs = path_costs(costs, data.demo_points, data.demo_offsets, data.demo_scene)
+        train_loss = float(np.mean((demo_costs - plans.costs) / self.train.lengths))
+        targets, mask = regression_targets(costs, data.demo_points, data.demo_offsets,
+                                           plans.points, plans.offsets, data.demo_scene,
+                                           cfg.eta_at(self.iteration), cfg.cost_floor,
+                                           cfg.exponentiated)
+        t2 = time.perf_counter()
+        if cfg.reset_each_iteration:
+            torch.manual_seed(cfg.seed + 1 + self.iteration)
+            self.net = self._new_network(costs.shape[1])
+        regression_loss = self.project(targets, mask)
+        t3 = time.perf_counter()
+        self.iteration += 1
+        return self._record({'plans': data.n_demos, 'seconds': t3 - t0,
+                             'train_loss': train_loss, 'plan_seconds': t1 - t0,
+                             'target_seconds': t2 - t1, 'projection_seconds': t3 - t2,
+                             'regression_loss': regression_loss})
+
+    def run(self, iterations: int, callback=None) -> list:
+        """Step until ``iterations`` iterations are done; ``callback(row)`` after each."""
+        while self.iteration < iterations:
+            row = self.step()
+            if callback is not None:
+                callback(row)
+        return self.history
+
+    # ---------------------------------------------------------- checkpoints
+    def state(self) -> dict:
+        """Return the checkpoint dict of this run (see :mod:`.checkpoint`)."""
+        return {'config': asdict(self.config), 'model_state': self.net.state_dict(),
+                'iteration': self.iteration, 'rng_state': self.rng.bit_generator.state,
+                'history': [dict(row) for row in self.history], 'data': self.fingerprint}
+
+    def load_state(self, state: dict) -> None:
+        """Continue from a checkpoint dict; raises :class:`CheckpointError` if it does not fit."""
+        if state['config'] != asdict(self.config):
+            theirs, ours = state['config'], asdict(self.config)
+            diff = sorted(k for k in set(theirs) | set(ours) if theirs.get(k) != ours.get(k))
+            raise CheckpointError(f'the checkpoint was trained with other settings '
+                                  f'({", ".join(diff)}), e.g. model {theirs.get("model")!r}')
+        if state['data'] != self.fingerprint:
+            raise CheckpointError('the checkpoint was trained on another data set')
+        try:
+            self.net.load_state_dict(state['model_state'])
+        except (RuntimeError, KeyError, TypeError) as exc:
+            raise CheckpointError(f'the checkpoint does not fit the {self.config.model} '
+                                  f'network ({str(exc).splitlines()[0][:150]})')
+        try:
+            self.rng.bit_generator.state = state['rng_state']
+        except (TypeError, ValueError, KeyError) as exc:
+            raise CheckpointError(f'the checkpoint has a bad generator state ({exc})')
+        self.iteration = int(state['iteration'])
+        self.history = [dict(row) for row in state['history']]
+
+
+def network_from_checkpoint(state: dict, size: int, device: str = 'cpu'):
+    """
+    Return (network in eval mode, TrainConfig) rebuilt from a checkpoint dict.
+
+    Raises :class:`CheckpointError` if the settings or weights do not make a
+    network of their own architecture, or it cannot take ``size`` grids.
+    """
+    try:
+        config = TrainConfig.from_dict(dict(state['config']))
+    except (ValueError, TypeError) as exc:
+        raise CheckpointError(f'the checkpoint has bad settings ({exc})')
+    try:
+        net = build_network(config.model, len(CHANNELS), size, config.width, config.cost_floor,
+                            head='exp' if config.exponentiated else 'softplus')
+    except ValueError as exc:
+        raise CheckpointError(f'the checkpoint network cannot take {size}x{size} grids ({exc})')
+    try:
+        net.load_state_dict(state['model_state'])
+    except (RuntimeError, KeyError, TypeError) as exc:
+        raise CheckpointError(f'the checkpoint weights do not fit a {config.model} network '
+                              f'({str(exc).splitlines()[0][:150]})')
+    return net.to(resolve_device(device)).eval(), config

@@ -1,0 +1,261 @@
+"""Deep-LEARCH: networks, functional-gradient targets, projection, learning, checkpoints."""
+
+import json
+import os
+from pathlib import Path
+import pickle
+import subprocess
+import sys
+
+from deep_learch_ros.learning.checkpoint import (CheckpointError, load_checkpoint,
+                                                 save_checkpoint)
+from deep_learch_ros.learning.functional_gradient import margin_map, regression_targets
+from deep_learch_ros.learning.metrics import path_distances, rank_correlation
+from deep_learch_ros.learning.networks import build_network, GridSizeError, NETWORKS
+from deep_learch_ros.learning.trainer import (LearchTrainer, network_from_checkpoint,
+                                              TrainConfig)
+from deep_learch_ros.planning import plan_many
+from deep_learch_ros.planning.geometry import path_costs
+from deep_learch_ros.worlds import DemoParams, generate_dataset, save_dataset
+from deep_learch_ros.worlds.generate import params_with
+import numpy as np
+import pytest
+import torch
+
+BIN = Path(sys.executable).parent / 'deep-learch'
+
+
+def small_dataset(n=24, size=16, demos=6, seed=3):
+    return generate_dataset('fully_observable', n, seed, params_with(size),
+                            DemoParams(per_scene=demos))
+
+
+@pytest.mark.parametrize('name', NETWORKS)
+def test_networks_give_positive_costs_of_the_grid_shape(name):
+    for size in (16, 32):
+        torch.manual_seed(0)
+        net = build_network(name, 3, size, width=8).eval()
+        x = torch.rand(2, 3, size, size)
+        with torch.no_grad():
+            out = net(x)
+        assert out.shape == (2, size, size)
+        assert (out > 0).all()
+        exp_net = build_network(name, 3, size, width=8, head='exp').eval()
+        with torch.no_grad():
+            assert torch.allclose(exp_net.log_cost(x).exp(), exp_net(x))
+
+
+def test_networks_refuse_sizes_they_cannot_take():
+    with pytest.raises(GridSizeError, match='divisible by 16'):
+        build_network('conv_deconv', 3, 24)
+    with pytest.raises(GridSizeError, match='divisible by 8'):
+        build_network('conv_deconv_linear', 3, 20)
+    net = build_network('conv_deconv_linear', 3, 32, width=8)
+    with pytest.raises(GridSizeError, match='built for 32x32'):
+        net(torch.rand(2, 3, 16, 16))
+    net = build_network('conv_only', 3, 13, width=8).eval()     # any size
+    assert net(torch.rand(1, 3, 13, 13)).shape == (1, 13, 13)
+
+
+def test_targets_are_c_plus_minus_eta_times_cell_lengths_on_exactly_those_cells():
+    cost = np.full((1, 5, 5), 2.0)
+    cost[0, 2, 2] = 3.0
+    # The demonstration runs along row 0; the plan goes up column 0, along row 2, down.
+    demo = np.array([(0.5, 0.5), (4.5, 0.5)])
+    plan = np.array([(0.5, 0.5), (0.5, 2.5), (4.5, 2.5), (4.5, 0.5)])
+    eta = 0.25
+    targets, mask = regression_targets(cost, demo, np.array([0, 2]), plan, np.array([0, 4]),
+                                       np.array([0]), eta, floor=0.01)
+    expected_len = np.zeros((5, 5))                 # len_plan - len_demo, by hand
+    expected_len[0, 0] = 0.5 - 0.5                  # both pass half of cell (0, 0)
+    expected_len[0, 4] = 0.5 - 0.5
+    expected_len[0, 1:4] = -1.0                     # demo only
+    expected_len[1, 0] = expected_len[1, 4] = 1.0   # plan only, vertical legs
+    expected_len[2, 0] = expected_len[2, 4] = 0.5 + 0.5   # half up, half along the row
+    expected_len[2, 1:4] = 1.0
+    expected_mask = np.zeros((5, 5), bool)
+    expected_mask[0, :] = expected_mask[1, [0, 4]] = expected_mask[2, :] = True
+    np.testing.assert_array_equal(mask[0], expected_mask)
+    np.testing.assert_allclose(targets[0][expected_mask],
+                               (cost[0] + eta * expected_len)[expected_mask], rtol=1e-6)
+    log_targets, _ = regression_targets(cost, demo, np.array([0, 2]), plan, np.array([0, 4]),
+                                        np.array([0]), eta, 0.01, exponentiated=True)
+    np.testing.assert_allclose(log_targets[0][expected_mask],
+                               (np.log(cost[0]) + eta * expected_len)[expected_mask],
+                               rtol=1e-6)
+
+
+def test_margin_is_zero_on_the_demonstration_and_grows_away():
+    path = np.array([(0.5, 4.5), (9.5, 4.5)])
+    margin = margin_map(path, (10, 10), scale=1.0, sigma=2.0)
+    assert (margin[4] == 0).all()
+    d = np.abs(np.arange(10) - 4.0)
+    np.testing.assert_allclose(margin[:, 0], 1 - np.exp(-d ** 2 / 8), rtol=1e-6)
+
+
+def test_projection_lowers_the_masked_loss_and_the_proximal_term_holds_weights():
+    data = small_dataset()
+    moved = {}
+    for proximal in (0.0, 1e4):
+        trainer = LearchTrainer(data, TrainConfig(model='conv_only', width=8, inner_steps=40,
+                                                  proximal=proximal, seed=1))
+        costs = trainer.costs(trainer.train.inputs)
+        rng = np.random.default_rng(0)
+        mask = rng.uniform(size=costs.shape) < 0.3
+        targets = (np.log(costs) + rng.normal(0, 0.5, costs.shape)).astype(np.float32)
+        before = [p.detach().clone() for p in trainer.net.parameters()]
+        loss_before = trainer.masked_loss(targets, mask)
+        trainer.project(targets, mask)
+        if proximal == 0.0:
+            assert trainer.masked_loss(targets, mask) < loss_before
+        moved[proximal] = sum(float(((p.detach() - b) ** 2).sum())
+                              for p, b in zip(trainer.net.parameters(), before))
+    assert moved[1e4] < 0.05 * moved[0.0]
+
+
+def _ratio_and_success(costs, data):
+    starts = data.demo_points[data.demo_offsets[:-1]]
+    goals = data.demo_points[data.demo_offsets[1:] - 1]
+    plans = plan_many(costs, starts, goals, map_index=data.demo_scene)
+    true = path_costs(data.true_cost, plans.points, plans.offsets, data.demo_scene)
+    # Failed paths count as twice the demonstration's cost.
+    ratio = np.where(np.isfinite(true), true / data.demo_cost, 2.0)
+    return float(ratio.mean()), float(np.isfinite(true).mean())
+
+
+@pytest.mark.slow
+def test_learning_beats_iteration_0_and_a_uniform_cost_map():
+    data = generate_dataset('fully_observable', 60, 7, params_with(16),
+                            DemoParams(per_scene=10))
+    trainer = LearchTrainer(data, TrainConfig(model='conv_deconv_linear', width=16,
+                                              inner_steps=60, eta=0.1, seed=0))
+    val = trainer.val.data
+    start_ratio, start_success = _ratio_and_success(trainer.costs(trainer.val.inputs), val)
+    uniform_ratio, uniform_success = _ratio_and_success(np.ones(val.true_cost.shape), val)
+    trainer.run(6)
+    ratio, success = _ratio_and_success(trainer.costs(trainer.val.inputs), val)
+    assert ratio < start_ratio - 0.02 and ratio < uniform_ratio - 0.02
+    assert success > uniform_success
+    history = trainer.history
+    assert len(history) == 7 and history[-1]['planner_calls'] == 6 * trainer.train.data.n_demos
+
+
+def test_checkpoint_round_trip_and_resume_equals_an_uninterrupted_run(tmp_path):
+    data = small_dataset()
+    config = TrainConfig(model='conv_deconv_linear', width=8, inner_steps=15, seed=4)
+    straight = LearchTrainer(data, config)
+    straight.run(3)
+
+    first = LearchTrainer(data, config)
+    first.run(1)
+    path = tmp_path / 'ckpt.pt'
+    save_checkpoint(first.state(), path)
+    resumed = LearchTrainer(data, config)
+    resumed.load_state(load_checkpoint(path))
+    assert np.array_equal(resumed.costs(resumed.val.inputs), first.costs(first.val.inputs))
+    resumed.run(3)
+    for a, b in zip(straight.history, resumed.history):
+        for key in ('val_loss', 'train_loss', 'regression_loss', 'cost_ratio',
+                    'planner_calls', 'rank_correlation'):
+            assert a[key] == pytest.approx(b[key], rel=1e-5, nan_ok=True), key
+    for p, q in zip(straight.net.state_dict().values(), resumed.net.state_dict().values()):
+        assert torch.allclose(p.float(), q.float(), atol=1e-6)
+    net, _ = network_from_checkpoint(load_checkpoint(path), 16)
+    with torch.no_grad():
+        assert torch.equal(net(first.val.inputs), first.net.eval()(first.val.inputs))
+
+
+class _Exploit:
+    def __init__(self, marker):
+        self.marker = marker
+
+    def __reduce__(self):
+        return (os.system, (f'touch {self.marker}',))
+
+
+def test_bad_checkpoints_are_refused_and_run_no_code(tmp_path):
+    data = small_dataset()
+    trainer = LearchTrainer(data, TrainConfig(model='conv_only', width=8, inner_steps=2))
+    good = tmp_path / 'good.pt'
+    save_checkpoint(trainer.state(), good)
+
+    truncated = tmp_path / 'truncated.pt'
+    truncated.write_bytes(good.read_bytes()[:200])
+    with pytest.raises(CheckpointError, match='truncated or not a checkpoint'):
+        load_checkpoint(truncated)
+
+    dataset_file = tmp_path / 'data.npz'
+    save_dataset(data, dataset_file)
+    with pytest.raises(CheckpointError):
+        load_checkpoint(dataset_file)
+
+    marker = tmp_path / 'pwned'
+    evil = tmp_path / 'evil.pt'
+    torch.save({'format': 'deep_learch_checkpoint', 'payload': _Exploit(marker)}, evil)
+    with pytest.raises(CheckpointError, match='refused'):
+        load_checkpoint(evil)
+    raw = tmp_path / 'evil.pkl'
+    raw.write_bytes(pickle.dumps(_Exploit(marker)))
+    with pytest.raises(CheckpointError):
+        load_checkpoint(raw)
+    assert not marker.exists()
+
+    other = LearchTrainer(data, TrainConfig(model='conv_deconv', width=8, inner_steps=2))
+    with pytest.raises(CheckpointError, match='other settings'):
+        other.load_state(load_checkpoint(good))
+    state = load_checkpoint(good)
+    state['config'] = dict(state['config'], model='conv_deconv')
+    with pytest.raises(CheckpointError, match='do not fit'):
+        network_from_checkpoint(state, 16)
+
+
+def test_metrics_against_closed_forms():
+    a = np.array([(0.0, 0.0), (10.0, 0.0)])
+    b = np.array([(0.0, 2.0), (10.0, 2.0)])
+    mean, hausdorff = path_distances(a, b)
+    assert mean == pytest.approx(2.0) and hausdorff == pytest.approx(2.0)
+    assert rank_correlation(np.arange(10.0), np.arange(10.0) ** 3) == pytest.approx(1.0)
+    assert rank_correlation(np.arange(10.0), -np.arange(10.0)) == pytest.approx(-1.0)
+
+
+def test_invalid_settings_are_refused():
+    with pytest.raises(ValueError, match='eta must be positive'):
+        TrainConfig(eta=0)
+    with pytest.raises(ValueError, match='model must be one of'):
+        TrainConfig(model='resnet')
+    with pytest.raises(ValueError, match='unknown training settings'):
+        TrainConfig.from_dict({'etaa': 1})
+
+
+def test_train_and_evaluate_on_the_command_line(tmp_path):
+    data = tmp_path / 'set.npz'
+    save_dataset(small_dataset(), data)
+    out = tmp_path / 'run'
+    proc = subprocess.run([str(BIN), 'train', '--data', str(data), '--model', 'conv_only',
+                           '--inner-steps', '5,10', '--iterations', '2', '--width', '8',
+                           '--baseline', 'single_step', '--out', str(out), '--device', 'cpu'],
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    lines = (out / 'metrics.csv').read_text().splitlines()
+    assert lines[0].startswith('run,inner_steps,iteration')
+    assert len(lines) == 1 + 3 * 3
+    for name in ('figure1.png', 'figure1_planner_calls.png', 'figure1_wall_clock.png',
+                 'costmaps.png'):
+        assert (out / name).read_bytes()[:4] == b'\x89PNG'
+    proc = subprocess.run([str(BIN), 'evaluate', '--checkpoint', str(out / 'K10' /
+                           'checkpoint.pt'), '--data', str(data)],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    metrics = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert metrics['iteration'] == 2 and 0 <= metrics['success_rate'] <= 1
+    # Running again without --resume refuses to overwrite; with it, nothing is left to do.
+    again = subprocess.run([str(BIN), 'train', '--data', str(data), '--model', 'conv_only',
+                            '--inner-steps', '5', '--iterations', '2', '--width', '8',
+                            '--out', str(out)], capture_output=True, text=True, timeout=300)
+    assert again.returncode == 2 and '--resume' in again.stderr
+    bad = tmp_path / 'bad.pt'
+    bad.write_bytes(b'garbage')
+    proc = subprocess.run([str(BIN), 'evaluate', '--checkpoint', str(bad), '--data', str(data)],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 2
+    assert len(proc.stderr.strip().splitlines()) == 1 and 'not a checkpoint' in proc.stderr
