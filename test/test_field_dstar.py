@@ -232,3 +232,43 @@ def test_path_may_run_along_an_obstacle_edge():
     cost = np.array([[1.0, np.inf], [1.0, np.inf]])
     result = plan(cost, (1, 0), (1, 2))               # the edge x = 1 borders the wall
     assert result.cost == pytest.approx(2.0)
+
+
+def test_descent_fallback_when_interpolated_values_form_a_cycle():
+    from pathlib import Path
+
+    from deep_learch_ros.planning.field_dstar import (descend_path, EXTRACTION_FAILED,
+                                                      extract_path, search_values)
+    from deep_learch_ros.planning.geometry import pad_cost
+    # A loss-augmented cost map from a LEARCH run on which following the
+    # interpolated values cycles between nodes (found in training, kept here).
+    case = np.load(Path(__file__).parent / 'data' / 'extraction_cycle.npz')
+    cost, start, goal = case['cost'], case['start'], case['goal']
+    padded = pad_cost(cost)
+    values = search_values(padded, *goal)
+    out = np.empty((20000, 2))
+    assert extract_path(padded, values, *start, *goal, out)[2] == EXTRACTION_FAILED
+    n, status = descend_path(padded, values, *start, *goal, out)
+    assert status == 0
+    path = out[:n]
+    # Node to node, the values strictly fall: the descent cannot cycle.
+    nodes = [values[int(y) + 1, int(x) + 1] for x, y in path[1:-1]]
+    assert all(b < a for a, b in zip(nodes, nodes[1:]))
+    result = plan(cost, start, goal)
+    np.testing.assert_allclose(result.path[0], start)
+    np.testing.assert_allclose(result.path[-1], goal)
+    assert np.isfinite(result.cost) and result.cost == pytest.approx(path_cost(cost, result.path))
+    # A fallback, not optimal: within 1% of an 8-connected path through the same ends.
+    assert result.cost <= 1.01 * corner_distances_upper_bound(cost, start, goal)
+
+
+def corner_distances_upper_bound(cost, start, goal):
+    """Return a feasible path's cost: start to its cell's corner, 8-connected, corner to goal."""
+    best = np.inf
+    gx, gy = int(np.floor(goal[0])), int(np.floor(goal[1]))
+    dist = corner_distances(cost, (gx, gy))
+    for cx in (np.floor(start[0]), np.floor(start[0]) + 1):
+        for cy in (np.floor(start[1]), np.floor(start[1]) + 1):
+            best = min(best, path_cost(cost, [start, (cx, cy)]) + dist[int(cy), int(cx)]
+                       + path_cost(cost, [(gx, gy), goal]))
+    return best
