@@ -26,6 +26,8 @@ setup(
     entry_points={
         'console_scripts': [
             'deep-learch = deep_learch_ros.cli:main',
+            'world_publisher = deep_learch_ros.nodes.world_publisher:main',
+            'planner = deep_learch_ros.nodes.planner:main',
         ],
     },
 )

@@ -14,7 +14,7 @@ def generate_dataset(kind: str, n_scenes: int, seed: int, scene_params: ScenePar
     """
     Generate ``n_scenes`` scenes of type ``kind`` with their demonstrations.
 
-    Scene k is drawn from its own stream (``SeedSequence(seed).spawn``), so the
+    Scene k is drawn from its own stream (:func:`scene_streams`), so the
     same seed gives the same data whatever else changes. ``progress``, if given,
     is called as ``progress(stage, n)`` with stage ``'scenes'`` or ``'plans'``.
     The returned ``params`` record everything, including how many demonstration
@@ -26,13 +26,12 @@ def generate_dataset(kind: str, n_scenes: int, seed: int, scene_params: ScenePar
         raise ValueError(f'n_scenes must be at least 1, got {n_scenes}')
     if scene_params.size < 4:
         raise ValueError(f'size must be at least 4 cells, got {scene_params.size}')
-    streams = np.random.SeedSequence(seed).spawn(n_scenes)
     scenes = []
     demo_rngs = []
-    for stream in streams:
-        scene_seed, demo_seed = stream.spawn(2)
-        scenes.append(make_scene(kind, np.random.default_rng(scene_seed), scene_params))
-        demo_rngs.append(np.random.default_rng(demo_seed))
+    for k in range(n_scenes):
+        scene_rng, demo_rng = scene_streams(seed, k)
+        scenes.append(make_scene(kind, scene_rng, scene_params))
+        demo_rngs.append(demo_rng)
         if progress is not None:
             progress('scenes', 1)
     true_cost = np.stack([s.true_cost for s in scenes])
@@ -46,6 +45,15 @@ def generate_dataset(kind: str, n_scenes: int, seed: int, scene_params: ScenePar
                    scene_meta=np.stack([s.meta for s in scenes]),
                    demo_points=demos.points, demo_offsets=demos.offsets,
                    demo_scene=demos.scene, demo_cost=demos.cost, params=params)
+
+
+def scene_streams(seed: int, k: int):
+    """Return the (scene, demonstrations) random generators of scene k of ``seed``.
+
+    The same as the k-th child of ``SeedSequence(seed).spawn``, found directly.
+    """
+    scene_seed, demo_seed = np.random.SeedSequence(seed, spawn_key=(k,)).spawn(2)
+    return np.random.default_rng(scene_seed), np.random.default_rng(demo_seed)
 
 
 def _jsonable(value):

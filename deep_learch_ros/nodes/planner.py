@@ -1,0 +1,147 @@
+"""The ``planner`` node: Field D* on a cost map topic, served as nav_msgs/srv/GetPlan.
+
+Subscribes to ``cost_topic`` (default ``learned_costmap``; reliable, transient_local, so
+it gets the latest map however late it starts), serves ``get_plan`` and publishes each
+answer on ``plan``. Poses are in metres in the map's frame. A request whose
+``start.header.stamp`` is zero plans on the newest map; otherwise on the cached map with
+that ``info.map_load_time`` (the last ``cache_size`` maps are kept). Any request it cannot
+answer (no map yet, unknown stamp, another frame, a start or goal off the map or in an
+obstacle, no path, a bad tolerance) gets an empty path and a logged reason.
+"""
+
+from collections import OrderedDict
+import math
+import threading
+
+from nav_msgs.msg import OccupancyGrid, Path
+from nav_msgs.srv import GetPlan
+import numpy as np
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+import rclpy
+from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.node import Node
+
+from .conversions import (GridMessageError, grid_to_metres, grid_values, make_path,
+                          metres_to_grid, stamp_key, values_to_cost)
+from .qos import LATCHED
+from ..planning import plan, PlanningError
+
+
+class PlannerNode(Node):
+    """Field D* over the newest (or a cached) cost map."""
+
+    def __init__(self, **kwargs):
+        super().__init__('planner', **kwargs)
+        self.declare_parameter('cost_topic', 'learned_costmap', ParameterDescriptor(
+            description='cost map topic (nav_msgs/OccupancyGrid) to plan on', read_only=True))
+        self.declare_parameter('cost_max', 10.0, ParameterDescriptor(
+            description='cost of grid value 99 (the shared linear cost mapping)'))
+        self.declare_parameter('unknown_cost', 5.0, ParameterDescriptor(
+            description='cost of an unknown (-1) cell; a negative value makes it lethal'))
+        self.declare_parameter('cache_size', 16, ParameterDescriptor(
+            description='how many past cost maps to keep for stamped requests (1..1000)'))
+        self.add_on_set_parameters_callback(self._check_parameters)
+        self._lock = threading.Lock()
+        self._maps = OrderedDict()          # map_load_time (ns) -> (msg, cost array)
+        self._newest = None
+        self.counts = {'maps': 0, 'bad_maps': 0, 'requests': 0, 'answered': 0, 'refused': 0}
+        group = ReentrantCallbackGroup()
+        topic = self.get_parameter('cost_topic').value
+        self.create_subscription(OccupancyGrid, topic, self._on_map, LATCHED,
+                                 callback_group=group)
+        self._plan_pub = self.create_publisher(Path, 'plan', 10)
+        self.create_service(GetPlan, 'get_plan', self._on_get_plan, callback_group=group)
+        self.get_logger().info(f'planning with Field D* on {self.resolve_topic_name(topic)}')
+
+    def _check_parameters(self, params):
+        for p in params:
+            if p.name == 'cost_max' and not (isinstance(p.value, float) and p.value > 0):
+                return SetParametersResult(successful=False,
+                                           reason='cost_max must be a positive float')
+            if p.name == 'unknown_cost' and not isinstance(p.value, float):
+                return SetParametersResult(successful=False, reason='unknown_cost is a float')
+            if p.name == 'cache_size' and not (isinstance(p.value, int)
+                                               and 1 <= p.value <= 1000):
+                return SetParametersResult(successful=False,
+                                           reason='cache_size must be an integer in 1..1000')
+        return SetParametersResult(successful=True)
+
+    def _on_map(self, msg: OccupancyGrid):
+        try:
+            values = grid_values(msg)
+        except GridMessageError as exc:
+            self.counts['bad_maps'] += 1
+            self.get_logger().warning(f'refused a cost map: {exc}', throttle_duration_sec=5.0)
+            return
+        unknown = self.get_parameter('unknown_cost').value
+        cost = values_to_cost(values, self.get_parameter('cost_max').value,
+                              None if unknown < 0 else unknown)
+        key = stamp_key(msg.info.map_load_time)
+        with self._lock:
+            self._maps[key] = (msg, cost)
+            self._maps.move_to_end(key)
+            self._newest = key
+            while len(self._maps) > self.get_parameter('cache_size').value:
+                self._maps.popitem(last=False)
+            self.counts['maps'] += 1
+
+    def _refuse(self, response, reason: str):
+        self.counts['refused'] += 1
+        self.get_logger().warning(f'no plan: {reason}', throttle_duration_sec=2.0)
+        response.plan = Path()
+        return response
+
+    def _on_get_plan(self, request, response):
+        self.counts['requests'] += 1
+        tolerance = float(request.tolerance)
+        if not math.isfinite(tolerance) or tolerance < 0:
+            return self._refuse(response, f'tolerance {tolerance} is not a number >= 0')
+        with self._lock:
+            if self._newest is None:
+                return self._refuse(response, 'no cost map received yet')
+            stamp = request.start.header.stamp
+            key = self._newest if stamp.sec == 0 and stamp.nanosec == 0 else stamp_key(stamp)
+            if key not in self._maps:
+                return self._refuse(response, f'no cached cost map with map_load_time '
+                                              f'{stamp.sec}.{stamp.nanosec:09d}')
+            msg, cost = self._maps[key]
+        frame = msg.header.frame_id
+        for name, pose in (('start', request.start), ('goal', request.goal)):
+            if pose.header.frame_id not in ('', frame):
+                return self._refuse(response, f'{name} is in frame {pose.header.frame_id!r}, '
+                                              f'the map in {frame!r}')
+        start = metres_to_grid(msg.info, request.start.pose.position.x,
+                               request.start.pose.position.y)
+        goal = metres_to_grid(msg.info, request.goal.pose.position.x,
+                              request.goal.pose.position.y)
+        try:
+            result = plan(cost, start, goal)
+        except PlanningError as exc:
+            return self._refuse(response, str(exc))
+        response.plan = make_path(grid_to_metres(msg.info, result.path), frame,
+                                  msg.info.map_load_time)
+        self.counts['answered'] += 1
+        self._plan_pub.publish(response.plan)
+        return response
+
+
+def main(args=None):
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = PlannerNode()
+        executor = MultiThreadedExecutor(num_threads=2)
+        executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+
+
+if __name__ == '__main__':
+    main()

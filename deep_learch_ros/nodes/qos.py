@@ -1,0 +1,14 @@
+"""QoS profiles of the graph's topics (see DESIGN: latched maps, deep demonstration queues)."""
+
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+#: Maps and cost maps: reliable, transient_local, depth 1 (like nav2's map_server), so a
+#: late subscriber, itself transient_local, gets the latest.
+LATCHED = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
+                     reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+#: Demonstrations: reliable, volatile, a deep queue.
+DEMONSTRATIONS = QoSProfile(depth=1000, history=HistoryPolicy.KEEP_LAST,
+                            reliability=ReliabilityPolicy.RELIABLE,
+                            durability=DurabilityPolicy.VOLATILE)

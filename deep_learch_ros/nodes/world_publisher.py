@@ -1,0 +1,147 @@
+"""The ``world_publisher`` node: scenes of one data set type as ``occupancy`` and ``true_cost``.
+
+Each scene is published once on both topics (nav_msgs/OccupancyGrid, reliable +
+transient_local, depth 1) with one unique ``info.map_load_time``, which names the scene
+for the rest of the graph. Scenes come from a data set file (``data_file``, in order,
+wrapping around) or are drawn on the fly: scene k of ``seed`` is the same scene as row k
+of ``deep-learch generate --seed`` with the same type and size. A scene is published every
+``1 / rate`` seconds, or, with ``rate`` 0, on each call of ``~/next`` (std_srvs/Trigger).
+"""
+
+from nav_msgs.msg import OccupancyGrid
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                SetParametersResult)
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.time import Time
+from std_srvs.srv import Trigger
+
+from .conversions import cost_to_values, make_grid
+from .qos import LATCHED
+from ..worlds import DatasetError, KINDS, load_dataset, make_scene
+from ..worlds.generate import params_with, scene_streams
+
+
+def _float_range(low, high):
+    return [FloatingPointRange(from_value=float(low), to_value=float(high), step=0.0)]
+
+
+class WorldPublisher(Node):
+    """Publish one scene at a time: occupancy and its true cost, stamped alike."""
+
+    def __init__(self, **kwargs):
+        super().__init__('world_publisher', **kwargs)
+        ro = {'read_only': True}
+        self.declare_parameter('dataset', 'fully_observable', ParameterDescriptor(
+            description=f'data set type: {", ".join(KINDS)}', **ro))
+        self.declare_parameter('data_file', '', ParameterDescriptor(
+            description='read scenes from this data set .npz instead of drawing them', **ro))
+        self.declare_parameter('size', 32, ParameterDescriptor(
+            description='grid side in cells, for drawn scenes',
+            integer_range=[IntegerRange(from_value=8, to_value=1024, step=1)], **ro))
+        self.declare_parameter('seed', 0, ParameterDescriptor(description='scene seed', **ro))
+        self.declare_parameter('resolution', 0.1, ParameterDescriptor(
+            description='metres per cell', floating_point_range=_float_range(1e-4, 100.0),
+            **ro))
+        self.declare_parameter('origin_x', 0.0, ParameterDescriptor(
+            description='map origin x in metres', **ro))
+        self.declare_parameter('origin_y', 0.0, ParameterDescriptor(
+            description='map origin y in metres', **ro))
+        self.declare_parameter('frame_id', 'map', ParameterDescriptor(
+            description='frame of the grids', **ro))
+        self.declare_parameter('cost_max', 10.0, ParameterDescriptor(
+            description='cost of grid value 99 (the shared linear cost mapping)',
+            floating_point_range=_float_range(1e-6, 1e6), **ro))
+        self.declare_parameter('rate', 1.0, ParameterDescriptor(
+            description='scenes per second; 0 publishes only on ~/next',
+            floating_point_range=_float_range(0.0, 1000.0)))
+        self.add_on_set_parameters_callback(self._check_parameters)
+
+        kind = self.get_parameter('dataset').value
+        if kind not in KINDS:
+            raise ValueError(f'dataset must be one of {", ".join(KINDS)}, got {kind!r}')
+        self._kind = kind
+        self._dataset = None
+        path = self.get_parameter('data_file').value
+        if path:
+            self._dataset = load_dataset(path)        # DatasetError: refuse to start
+            self._kind = self._dataset.kind
+        self._params = params_with(self.get_parameter('size').value)
+        self.scene_index = 0
+        self._last_stamp = 0
+        self._occupancy_pub = self.create_publisher(OccupancyGrid, 'occupancy', LATCHED)
+        self._cost_pub = self.create_publisher(OccupancyGrid, 'true_cost', LATCHED)
+        self.create_service(Trigger, '~/next', self._on_next)
+        self._timer = None
+        self._set_rate(self.get_parameter('rate').value)
+
+    def _check_parameters(self, params):
+        for p in params:
+            if p.name == 'rate':
+                if not isinstance(p.value, float) or not 0.0 <= p.value <= 1000.0:
+                    return SetParametersResult(successful=False,
+                                               reason='rate must be a float in [0, 1000]')
+                self._set_rate(p.value)
+        return SetParametersResult(successful=True)
+
+    def _set_rate(self, rate: float):
+        if getattr(self, '_timer', None) is not None:
+            self.destroy_timer(self._timer)
+            self._timer = None
+        if rate > 0:
+            self._timer = self.create_timer(1.0 / rate, self.publish_next)
+
+    def _scene(self, k: int):
+        if self._dataset is not None:
+            row = k % self._dataset.n_scenes
+            return self._dataset.occupancy[row], self._dataset.true_cost[row]
+        scene_rng, _ = scene_streams(self.get_parameter('seed').value, k)
+        scene = make_scene(self._kind, scene_rng, self._params)
+        return scene.occupancy, scene.true_cost
+
+    def _unique_stamp(self):
+        now = self.get_clock().now().nanoseconds
+        self._last_stamp = max(now, self._last_stamp + 1)
+        return Time(nanoseconds=self._last_stamp).to_msg()
+
+    def publish_next(self) -> int:
+        """Publish the next scene; returns its index."""
+        occupancy, true_cost = self._scene(self.scene_index)
+        stamp = self._unique_stamp()
+        g = self.get_parameter
+        origin = (g('origin_x').value, g('origin_y').value)
+        args = (g('resolution').value, origin, g('frame_id').value, stamp)
+        self._occupancy_pub.publish(make_grid(occupancy, *args))
+        self._cost_pub.publish(make_grid(cost_to_values(true_cost, g('cost_max').value), *args))
+        index = self.scene_index
+        self.scene_index += 1
+        return index
+
+    def _on_next(self, request, response):
+        index = self.publish_next()
+        response.success = True
+        response.message = f'published scene {index}'
+        return response
+
+
+def main(args=None):
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = WorldPublisher()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (DatasetError, ValueError) as exc:
+        print(f'world_publisher: error: {exc}')
+        raise SystemExit(2)
+    finally:
+        if node is not None:
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,66 @@
+"""Helpers for tests that run real rclpy nodes over real DDS, each in its own domain."""
+
+import itertools
+import os
+import time
+
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import MultiThreadedExecutor
+
+# Each test gets a fresh domain id, offset by process so parallel runs never meet.
+_DOMAINS = itertools.count(1 + (os.getpid() % 40) * 5)
+
+
+def next_domain_id() -> int:
+    """Return a domain id no other test of this run uses (1..232)."""
+    return 1 + next(_DOMAINS) % 232
+
+
+class RosGraph:
+    """A context of its own, an executor and the nodes of one test."""
+
+    def __init__(self):
+        self.domain_id = next_domain_id()
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=self.domain_id)
+        self.executor = MultiThreadedExecutor(num_threads=4, context=self.context)
+        self.nodes = []
+
+    def add(self, node):
+        """Add a node to the executor; returns it."""
+        self.nodes.append(node)
+        self.executor.add_node(node)
+        return node
+
+    def spin_until(self, predicate, timeout: float = 10.0) -> bool:
+        """Spin until ``predicate()`` is true or ``timeout`` seconds pass; return it."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if predicate():
+                return True
+            self.executor.spin_once(timeout_sec=0.05)
+        return bool(predicate())
+
+    def call(self, client, request, timeout: float = 10.0):
+        """Call a service and spin until its answer; returns the response."""
+        assert client.wait_for_service(timeout_sec=timeout), 'service never appeared'
+        future = client.call_async(request)
+        assert self.spin_until(future.done, timeout), 'no answer in time'
+        return future.result()
+
+    def close(self):
+        """Destroy the nodes and shut the context down."""
+        self.executor.shutdown()
+        for node in self.nodes:
+            node.destroy_node()
+        rclpy.shutdown(context=self.context)
+
+
+def ros_env() -> dict:
+    """Return an environment for a node process: loopback DDS, a domain of its own."""
+    env = dict(os.environ)
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env['ROS_DOMAIN_ID'] = str(next_domain_id())
+    env['PYTHONUNBUFFERED'] = '1'
+    return env

@@ -1,0 +1,196 @@
+"""The planner and world_publisher nodes over real DDS: in-process and as processes."""
+
+from pathlib import Path
+import signal
+import subprocess
+import sys
+import time
+
+from deep_learch_ros.nodes.conversions import (cost_to_values, make_grid, path_points,
+                                               values_to_cost)
+from deep_learch_ros.nodes.planner import PlannerNode
+from deep_learch_ros.nodes.qos import LATCHED
+from deep_learch_ros.nodes.world_publisher import WorldPublisher
+from deep_learch_ros.planning import plan
+from deep_learch_ros.worlds import make_scene
+from deep_learch_ros.worlds.generate import params_with, scene_streams
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import OccupancyGrid
+from nav_msgs.srv import GetPlan
+import numpy as np
+import pytest
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.time import Time
+from ros_helpers import ros_env, RosGraph
+from std_srvs.srv import Trigger
+
+BIN = Path(sys.executable).parent
+RESOLUTION = 0.5
+ORIGIN = (-3.0, 2.0)
+
+
+@pytest.fixture
+def graph():
+    g = RosGraph()
+    yield g
+    g.close()
+
+
+def _pose(x, y, frame='map', stamp=None):
+    pose = PoseStamped()
+    pose.header.frame_id = frame
+    if stamp is not None:
+        pose.header.stamp = stamp
+    pose.pose.position.x = float(x)
+    pose.pose.position.y = float(y)
+    pose.pose.orientation.w = 1.0
+    return pose
+
+
+def _request(start, goal, tolerance=0.0):
+    req = GetPlan.Request()
+    req.start, req.goal, req.tolerance = start, goal, tolerance
+    return req
+
+
+def _to_metres(x, y):
+    return ORIGIN[0] + RESOLUTION * x, ORIGIN[1] + RESOLUTION * y
+
+
+@pytest.fixture
+def cost_values():
+    rng = np.random.default_rng(0)
+    cost = rng.uniform(1, 9, (20, 24))
+    cost[5:15, 10] = np.inf
+    return cost_to_values(cost)
+
+
+def test_planner_answers_like_the_core_planner_on_a_latched_map(graph, cost_values):
+    pub_node = graph.add(Node('map_source', context=graph.context))
+    pub = pub_node.create_publisher(OccupancyGrid, 'learned_costmap', LATCHED)
+    stamp = Time(seconds=100).to_msg()
+    pub.publish(make_grid(cost_values, RESOLUTION, ORIGIN, 'map', stamp))
+    # The planner starts after the map was published: transient_local delivers it.
+    planner = graph.add(PlannerNode(context=graph.context))
+    assert graph.spin_until(lambda: planner.counts['maps'] == 1)
+    client = pub_node.create_client(GetPlan, 'get_plan')
+    cost = values_to_cost(cost_values)
+    rng = np.random.default_rng(1)
+    for _ in range(5):
+        start = rng.uniform(0, 1, 2) * (24, 20)
+        goal = rng.uniform(0, 1, 2) * (24, 20)
+        if not (np.isfinite(cost[int(start[1]), int(start[0])])
+                and np.isfinite(cost[int(goal[1]), int(goal[0])])):
+            continue
+        expected = plan(cost, start, goal)
+        answer = graph.call(client, _request(_pose(*_to_metres(*start)),
+                                             _pose(*_to_metres(*goal))))
+        got = path_points(answer.plan)
+        np.testing.assert_allclose(got, ORIGIN + RESOLUTION * expected.path, atol=1e-9)
+        assert answer.plan.header.frame_id == 'map'
+        assert answer.plan.header.stamp == stamp
+
+
+def test_planner_refuses_what_it_cannot_answer_and_keeps_going(graph, cost_values):
+    client_node = graph.add(Node('client', context=graph.context))
+    planner = graph.add(PlannerNode(context=graph.context))
+    client = client_node.create_client(GetPlan, 'get_plan')
+    ok_start, ok_goal = _pose(*_to_metres(1, 1)), _pose(*_to_metres(20, 18))
+    assert graph.call(client, _request(ok_start, ok_goal)).plan.poses == []   # no map yet
+    pub = client_node.create_publisher(OccupancyGrid, 'learned_costmap', LATCHED)
+    stamp = Time(seconds=7).to_msg()
+    pub.publish(make_grid(cost_values, RESOLUTION, ORIGIN, 'map', stamp))
+    assert graph.spin_until(lambda: planner.counts['maps'] == 1)
+    bad = [
+        _request(_pose(*_to_metres(-5, 1)), ok_goal),                   # off the map
+        _request(ok_start, _pose(*_to_metres(10.5, 10.5))),             # in the wall
+        _request(_pose(*_to_metres(1, 1), frame='odom'), ok_goal),      # another frame
+        _request(_pose(*_to_metres(1, 1), stamp=Time(seconds=8).to_msg()), ok_goal),
+        _request(ok_start, ok_goal, tolerance=-1.0),
+        _request(ok_start, ok_goal, tolerance=float('nan')),
+    ]
+    for req in bad:
+        assert graph.call(client, req).plan.poses == []
+    assert planner.counts['refused'] == 7
+    # A stamped request for the cached map, and a plain one, are answered.
+    stamped = _request(_pose(*_to_metres(1, 1), stamp=stamp), ok_goal)
+    assert len(graph.call(client, stamped).plan.poses) > 1
+    assert len(graph.call(client, _request(ok_start, ok_goal)).plan.poses) > 1
+    result = planner.set_parameters([Parameter('cache_size', value=0)])
+    assert not result[0].successful and 'cache_size' in result[0].reason
+    assert planner.get_parameter('cache_size').value == 16
+
+
+def test_world_publisher_latches_scenes_with_one_stamp(graph):
+    world = graph.add(WorldPublisher(context=graph.context, parameter_overrides=[
+        Parameter('rate', value=0.0), Parameter('dataset', value='moving_object'),
+        Parameter('size', value=16), Parameter('seed', value=3)]))
+    client_node = graph.add(Node('client', context=graph.context))
+    trigger = client_node.create_client(Trigger, '/world_publisher/next')
+    assert graph.call(trigger, Trigger.Request()).message == 'published scene 0'
+    assert graph.call(trigger, Trigger.Request()).message == 'published scene 1'
+    got = {}
+    # Subscribing late: transient_local hands over the latest scene on each topic.
+    for topic in ('occupancy', 'true_cost'):
+        client_node.create_subscription(OccupancyGrid, topic,
+                                        lambda msg, t=topic: got.__setitem__(t, msg), LATCHED)
+    assert graph.spin_until(lambda: len(got) == 2)
+    assert got['occupancy'].info.map_load_time == got['true_cost'].info.map_load_time
+    scene = make_scene('moving_object', scene_streams(3, 1)[0], params_with(16))
+    occupancy = np.array(got['occupancy'].data, dtype=np.int8).reshape(16, 16)
+    np.testing.assert_array_equal(occupancy, scene.occupancy)
+    cost = np.array(got['true_cost'].data, dtype=np.int8).reshape(16, 16)
+    np.testing.assert_array_equal(cost, cost_to_values(scene.true_cost))
+    assert world.scene_index == 2
+    assert not world.set_parameters([Parameter('rate', value=-1.0)])[0].successful
+
+
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
+def test_node_processes_talk_over_dds_and_exit_cleanly(sig):
+    env = ros_env()
+    procs = [subprocess.Popen([str(BIN / 'world_publisher'), '--ros-args', '-p', 'rate:=5.0',
+                               '-p', 'size:=16'], env=env, start_new_session=True,
+                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT),
+             subprocess.Popen([str(BIN / 'planner'), '--ros-args', '-p',
+                               'cost_topic:=true_cost'], env=env, start_new_session=True,
+                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT)]
+    try:
+        probe = subprocess.run(
+            [sys.executable, '-c', PROBE], env=env, capture_output=True, text=True, timeout=90)
+        assert probe.returncode == 0, probe.stdout + probe.stderr
+        assert int(probe.stdout.strip()) > 1
+    finally:
+        for proc in procs:
+            if proc.poll() is None:
+                proc.send_signal(sig)
+        codes = [proc.wait(timeout=30) for proc in procs]
+    assert codes == [0, 0], [p.stdout.read().decode()[-2000:] for p in procs]
+
+
+PROBE = '''
+import sys, time
+import rclpy
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.srv import GetPlan
+rclpy.init()
+node = rclpy.create_node('probe')
+client = node.create_client(GetPlan, 'get_plan')
+assert client.wait_for_service(timeout_sec=60), 'no get_plan service'
+deadline = time.monotonic() + 60
+while time.monotonic() < deadline:
+    req = GetPlan.Request()
+    for pose, (x, y) in ((req.start, (0.05, 0.05)), (req.goal, (1.55, 1.55))):
+        pose.header.frame_id = 'map'
+        pose.pose.position.x, pose.pose.position.y = x, y
+    future = client.call_async(req)
+    rclpy.spin_until_future_complete(node, future, timeout_sec=10)
+    if future.result() is not None and len(future.result().plan.poses) > 1:
+        print(len(future.result().plan.poses))
+        break
+    time.sleep(0.2)
+else:
+    sys.exit('never got a plan')
+node.destroy_node()
+rclpy.shutdown()
+'''
