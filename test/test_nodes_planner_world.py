@@ -4,7 +4,6 @@ from pathlib import Path
 import signal
 import subprocess
 import sys
-import time
 
 from deep_learch_ros.nodes.conversions import (cost_to_values, make_grid, path_points,
                                                values_to_cost)
@@ -168,7 +167,7 @@ def test_node_processes_talk_over_dds_and_exit_cleanly(sig):
     assert codes == [0, 0], [p.stdout.read().decode()[-2000:] for p in procs]
 
 
-PROBE = '''
+PROBE = """
 import sys, time
 import rclpy
 from geometry_msgs.msg import PoseStamped
@@ -193,4 +192,4 @@ else:
     sys.exit('never got a plan')
 node.destroy_node()
 rclpy.shutdown()
-'''
+"""

@@ -1,4 +1,5 @@
-"""Conversions between the core's arrays and ROS messages (nav_msgs, geometry_msgs).
+"""
+Conversions between the core's arrays and ROS messages (nav_msgs, geometry_msgs).
 
 Cost in an OccupancyGrid (shared by ``true_cost`` and ``learned_costmap``):
 ``value = min(99, round(99 * cost / cost_max))`` for a finite cost, 100 for an

@@ -1,4 +1,5 @@
-"""The ``planner`` node: Field D* on a cost map topic, served as nav_msgs/srv/GetPlan.
+"""
+The ``planner`` node: Field D* on a cost map topic, served as nav_msgs/srv/GetPlan.
 
 Subscribes to ``cost_topic`` (default ``learned_costmap``; reliable, transient_local, so
 it gets the latest map however late it starts), serves ``get_plan`` and publishes each
@@ -15,14 +16,13 @@ import threading
 
 from nav_msgs.msg import OccupancyGrid, Path
 from nav_msgs.srv import GetPlan
-import numpy as np
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 import rclpy
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 
-from .conversions import (GridMessageError, grid_to_metres, grid_values, make_path,
+from .conversions import (grid_to_metres, grid_values, GridMessageError, make_path,
                           metres_to_grid, stamp_key, values_to_cost)
 from .qos import LATCHED
 from ..planning import plan, PlanningError

@@ -1,4 +1,5 @@
-"""The ``world_publisher`` node: scenes of one data set type as ``occupancy`` and ``true_cost``.
+"""
+The ``world_publisher`` node: scenes of one data set type as ``occupancy`` and ``true_cost``.
 
 Each scene is published once on both topics (nav_msgs/OccupancyGrid, reliable +
 transient_local, depth 1) with one unique ``info.map_load_time``, which names the scene

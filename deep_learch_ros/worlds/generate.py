@@ -48,7 +48,8 @@ def generate_dataset(kind: str, n_scenes: int, seed: int, scene_params: ScenePar
 
 
 def scene_streams(seed: int, k: int):
-    """Return the (scene, demonstrations) random generators of scene k of ``seed``.
+    """
+    Return the (scene, demonstrations) random generators of scene k of ``seed``.
 
     The same as the k-th child of ``SeedSequence(seed).spawn``, found directly.
     """
