@@ -19,8 +19,10 @@ $(VENV)/.installed: requirements.txt setup.py setup.cfg package.xml
 
 setup: $(VENV)/.installed
 
+# The main job: the whole node graph (world, expert planner, demonstrator, learner,
+# planner on the learned cost) as separate processes; ends with results/graph/graph.png.
 demo: setup
-	$(VENV)/bin/deep-learch demo --out results/demo
+	$(VENV)/bin/deep-learch-graph --out results/graph
 
 test: setup
 	$(PY) -m pytest -q test

@@ -28,6 +28,9 @@ setup(
             'deep-learch = deep_learch_ros.cli:main',
             'world_publisher = deep_learch_ros.nodes.world_publisher:main',
             'planner = deep_learch_ros.nodes.planner:main',
+            'demonstrator = deep_learch_ros.nodes.demonstrator:main',
+            'learner = deep_learch_ros.nodes.learner:main',
+            'deep-learch-graph = deep_learch_ros.nodes.graph_runner:main',
         ],
     },
 )

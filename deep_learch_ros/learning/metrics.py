@@ -82,8 +82,18 @@ def evaluate(costs: np.ndarray, margins: np.ndarray, dataset, floor: float) -> d
     and ``rank_correlation`` of learned and true cost over free cells, mean
     over scenes. ``planner_calls`` counts the plans made.
     """
+    if dataset.n_demos == 0:
+        nan = float('nan')
+        return {'val_loss': nan, 'cost_ratio': nan, 'success_rate': nan,
+                'mean_distance': nan, 'hausdorff': nan, 'rank_correlation': nan,
+                'planner_calls': 0}
     losses, _ = learch_losses(costs, margins, dataset, floor)
     lengths = demo_lengths(dataset.demo_points, dataset.demo_offsets)
+    if not dataset.has_true_cost:
+        nan = float('nan')
+        return {'val_loss': float(np.mean(losses / lengths)), 'cost_ratio': nan,
+                'success_rate': nan, 'mean_distance': nan, 'hausdorff': nan,
+                'rank_correlation': nan, 'planner_calls': dataset.n_demos}
     starts = dataset.demo_points[dataset.demo_offsets[:-1]]
     goals = dataset.demo_points[dataset.demo_offsets[1:] - 1]
     plans = plan_many(costs, starts, goals, map_index=dataset.demo_scene)

@@ -106,6 +106,8 @@ class TrainConfig:
 
 def data_fingerprint(dataset) -> dict:
     """Return what identifies a data set: kind, sizes, seed and a checksum of its demos."""
+    if dataset.params.get('stream'):
+        return {'kind': 'stream', 'size': list(dataset.occupancy.shape[1:])}
     return {'kind': dataset.kind, 'n_scenes': int(dataset.n_scenes),
             'size': list(dataset.occupancy.shape[1:]), 'seed': int(dataset.params['seed']),
             'n_demos': int(dataset.n_demos),
@@ -139,20 +141,14 @@ class _Split:
 class LearchTrainer:
     """Deep-LEARCH on one data set: :meth:`run` or :meth:`step`; checkpoints via :meth:`state`."""
 
-    def __init__(self, dataset, config: TrainConfig, device: str = 'cpu'):
+    def __init__(self, dataset, config: TrainConfig, device: str = 'cpu', split=None):
         self.config = config
         self.device = resolve_device(device)
         size = dataset.occupancy.shape[1]
         if dataset.occupancy.shape[2] != size:
             raise ValueError('the networks take square grids, got '
                              f'{dataset.occupancy.shape[1:]}')
-        train, val = split_scenes(dataset.n_scenes, config.validation_fraction,
-                                  config.split_seed)
-        self.fingerprint = data_fingerprint(dataset)
-        self.train = _Split(dataset.subset(train), config, self.device)
-        self.val = _Split(dataset.subset(val), config, self.device)
-        if self.train.data.n_demos == 0:
-            raise ValueError('the training split has no demonstrations')
+        self.set_data(dataset, split)
         torch.manual_seed(config.seed)
         self.net = self._new_network(size)
         self.rng = np.random.default_rng(config.seed)
@@ -163,6 +159,23 @@ class LearchTrainer:
         cfg = self.config
         return build_network(cfg.model, len(CHANNELS), size, cfg.width, cfg.cost_floor,
                              head='exp' if cfg.exponentiated else 'softplus').to(self.device)
+
+    def set_data(self, dataset, split=None) -> None:
+        """Train on ``dataset`` from now on (the network is kept).
+
+        ``split`` is (train rows, validation rows); by default the seeded split
+        of :func:`split_scenes`. A data set without ``true_cost`` (a stream of
+        scenes and demonstrations) is fine: the true-cost metrics are then NaN.
+        """
+        if split is None:
+            split = split_scenes(dataset.n_scenes, self.config.validation_fraction,
+                                 self.config.split_seed)
+        train, val = split
+        self.fingerprint = data_fingerprint(dataset)
+        self.train = _Split(dataset.subset(train), self.config, self.device)
+        self.val = _Split(dataset.subset(val), self.config, self.device)
+        if self.train.data.n_demos == 0:
+            raise ValueError('the training split has no demonstrations')
 
     # ------------------------------------------------------------------ costs
     @torch.no_grad()

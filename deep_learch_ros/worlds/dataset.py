@@ -51,7 +51,13 @@ class DatasetError(ValueError):
 
 @dataclass(frozen=True)
 class Dataset:
-    """A data set in memory; see the module docstring for the arrays."""
+    """
+    A data set in memory; see the module docstring for the arrays.
+
+    ``true_cost`` and ``demo_cost`` are None for data that arrive as ROS
+    messages (the learner never sees the true cost); such a data set is not
+    written to a file.
+    """
 
     occupancy: np.ndarray
     true_cost: np.ndarray
@@ -86,6 +92,11 @@ class Dataset:
         """Return the indices of the demonstrations of scene row ``scene``."""
         return np.flatnonzero(self.demo_scene == scene)
 
+    @property
+    def has_true_cost(self) -> bool:
+        """Return whether the true cost is known (not for a stream of ROS messages)."""
+        return self.true_cost is not None
+
     def subset(self, scenes) -> 'Dataset':
         """Return the data set of the scene rows ``scenes``, with their demonstrations only."""
         scenes = np.asarray(scenes, dtype=np.int64)
@@ -97,10 +108,13 @@ class Dataset:
         lengths = np.array([len(p) for p in parts], dtype=np.int64)
         offsets = np.zeros(len(keep) + 1, dtype=np.int64)
         np.cumsum(lengths, out=offsets[1:])
-        return Dataset(self.occupancy[scenes], self.true_cost[scenes], self.scene_ids[scenes],
-                       self.scene_meta[scenes],
+        return Dataset(self.occupancy[scenes],
+                       self.true_cost[scenes] if self.has_true_cost else None,
+                       self.scene_ids[scenes], self.scene_meta[scenes],
                        np.concatenate(parts) if parts else np.empty((0, 2)), offsets,
-                       row_of[self.demo_scene[keep]], self.demo_cost[keep], dict(self.params))
+                       row_of[self.demo_scene[keep]],
+                       self.demo_cost[keep] if self.demo_cost is not None else None,
+                       dict(self.params))
 
 
 def split_scenes(n_scenes: int, validation_fraction: float, seed: int):

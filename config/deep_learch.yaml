@@ -1,0 +1,68 @@
+# Defaults of every node of the graph (ros2 params format). `deep-learch-graph` and
+# launch/deep_learch.launch.py pass this file to each node.
+world_publisher:
+  ros__parameters:
+    dataset: fully_observable      # fully_observable | lidar | moving_object
+    data_file: ""                  # read scenes from a data set .npz instead of drawing them
+    size: 32                       # cells per side
+    seed: 0
+    resolution: 0.1                # metres per cell
+    origin_x: 0.0
+    origin_y: 0.0
+    frame_id: map
+    cost_max: 10.0                 # cost of grid value 99 (the shared cost mapping)
+    rate: 2.0                      # scenes per second; 0: only on ~/next
+
+# The expert: a planner on the true cost, in namespace /expert (service /expert/get_plan).
+/expert/planner:
+  ros__parameters:
+    cost_topic: /true_cost
+    cost_max: 10.0
+    unknown_cost: 5.0
+    cache_size: 64
+
+# The users' planner, on the learned cost map (service /get_plan).
+/planner:
+  ros__parameters:
+    cost_topic: learned_costmap
+    cost_max: 10.0
+    unknown_cost: 5.0
+    cache_size: 16
+
+demonstrator:
+  ros__parameters:
+    demos_per_scene: 20
+    min_distance: 0.25             # fraction of the grid side
+    max_redraws: 20
+    planner_service: /expert/get_plan
+    request_timeout: 10.0
+    seed: 0
+
+learner:
+  ros__parameters:
+    model: conv_deconv_linear      # conv_only | conv_deconv | conv_deconv_linear
+    width: 16
+    inner_steps: 100               # K, CNN training steps per LEARCH iteration
+    batch_scenes: 32
+    learning_rate: 0.001
+    proximal: 0.001                # lambda1
+    weight_decay: 0.00001          # lambda2
+    eta: 0.1
+    eta_schedule: constant         # constant | inverse (eta * m / (t + m))
+    eta_m: 10.0
+    exponentiated: true            # learn log-costs (exponentiated functional gradient)
+    margin_scale: 1.0
+    margin_sigma: 2.0
+    cost_floor: 0.05
+    augmented_floor: 0.05
+    validation_fraction: 0.2
+    split_seed: 0
+    seed: 0
+    reset_each_iteration: false
+    min_scenes: 8
+    max_scenes: 2000
+    max_pending: 5000
+    pending_timeout: 10.0
+    cost_max: 10.0
+    checkpoint: ""                 # e.g. learner.pt: resume on start, save on ~/save and exit
+    device: cpu

@@ -1,0 +1,213 @@
+"""
+The ``demonstrator`` node: the expert, asking a planner on the true cost for paths.
+
+For each new scene (``occupancy`` and ``true_cost`` paired by ``info.map_load_time``) it
+draws ``demos_per_scene`` start/goal pairs inside free cells, at least ``min_distance``
+(a fraction of the grid) apart, and asks ``planner_service`` (nav_msgs/srv/GetPlan, a
+``planner`` node on ``true_cost``) for each path, the request stamped with the scene's
+``map_load_time`` so the planner uses that very map. Calls are asynchronous: the
+executor is never blocked. Each answer is published on ``demonstrations`` (nav_msgs/Path)
+stamped with the scene's ``map_load_time``. A pair with no path is drawn again (bounded);
+while the planner is unavailable, requests wait and are retried with a growing backoff,
+and nothing is skipped without a count and a log line.
+"""
+
+from collections import deque, OrderedDict
+
+from nav_msgs.msg import OccupancyGrid, Path
+from nav_msgs.srv import GetPlan
+import numpy as np
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                SetParametersResult)
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+
+from .conversions import (grid_to_metres, grid_values, GridMessageError, LETHAL, stamp_key)
+from .qos import DEMONSTRATIONS, LATCHED
+from ..worlds.demonstrations import draw_pairs
+
+
+class Demonstrator(Node):
+    """Turn each scene into demonstrations through a planner service."""
+
+    def __init__(self, **kwargs):
+        super().__init__('demonstrator', **kwargs)
+        self.declare_parameter('demos_per_scene', 20, ParameterDescriptor(
+            description='demonstrations asked for per scene',
+            integer_range=[IntegerRange(from_value=1, to_value=1000, step=1)]))
+        self.declare_parameter('min_distance', 0.25, ParameterDescriptor(
+            description='least start-goal distance, a fraction of the grid side',
+            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=0.9,
+                                                     step=0.0)]))
+        self.declare_parameter('max_redraws', 20, ParameterDescriptor(
+            description='pairs drawn again per scene when the planner finds no path',
+            integer_range=[IntegerRange(from_value=0, to_value=10000, step=1)]))
+        self.declare_parameter('planner_service', '/expert/get_plan', ParameterDescriptor(
+            description='GetPlan service of a planner on true_cost', read_only=True))
+        self.declare_parameter('request_timeout', 10.0, ParameterDescriptor(
+            description='seconds before an unanswered request is sent again',
+            floating_point_range=[FloatingPointRange(from_value=0.1, to_value=600.0,
+                                                     step=0.0)]))
+        self.declare_parameter('seed', 0, ParameterDescriptor(
+            description='seed of the start/goal draws', read_only=True))
+        self.add_on_set_parameters_callback(self._check_parameters)
+        self.rng = np.random.default_rng(self.get_parameter('seed').value)
+        self.counts = {'scenes': 0, 'requested': 0, 'published': 0, 'no_path': 0,
+                       'redrawn': 0, 'given_up': 0, 'retries': 0, 'bad_maps': 0}
+        self._unpaired = OrderedDict()      # stamp -> {'occupancy': msg, 'true_cost': msg}
+        self._scenes = OrderedDict()        # stamp -> scene record
+        self._queue = deque()               # (stamp, start, goal, tries) waiting to be sent
+        self._in_flight = {}                # future -> (request record, time sent)
+        self._backoff = 0.5
+        self._next_try = 0.0
+        self._pub = self.create_publisher(Path, 'demonstrations', DEMONSTRATIONS)
+        self.create_subscription(OccupancyGrid, 'occupancy',
+                                 lambda m: self._on_grid('occupancy', m), LATCHED)
+        self.create_subscription(OccupancyGrid, 'true_cost',
+                                 lambda m: self._on_grid('true_cost', m), LATCHED)
+        self._client = self.create_client(GetPlan, self.get_parameter('planner_service').value)
+        self.create_timer(0.05, self._pump)
+
+    def _check_parameters(self, params):
+        for p in params:
+            if p.name == 'demos_per_scene' and not (isinstance(p.value, int)
+                                                    and 1 <= p.value <= 1000):
+                return SetParametersResult(successful=False,
+                                           reason='demos_per_scene must be in 1..1000')
+            if p.name == 'min_distance' and not (isinstance(p.value, float)
+                                                 and 0.0 <= p.value <= 0.9):
+                return SetParametersResult(successful=False,
+                                           reason='min_distance must be a float in [0, 0.9]')
+        return SetParametersResult(successful=True)
+
+    # ------------------------------------------------------------- scenes
+    def _on_grid(self, kind: str, msg: OccupancyGrid):
+        key = stamp_key(msg.info.map_load_time)
+        if key in self._scenes:
+            return
+        entry = self._unpaired.setdefault(key, {})
+        entry[kind] = msg
+        while len(self._unpaired) > 16:     # a bounded wait for the other half
+            self._unpaired.popitem(last=False)
+        if len(entry) == 2:
+            del self._unpaired[key]
+            self._new_scene(key, entry['occupancy'], entry['true_cost'])
+
+    def _new_scene(self, key, occupancy, true_cost):
+        try:
+            cost_values = grid_values(true_cost)
+            grid_values(occupancy)
+        except GridMessageError as exc:
+            self.counts['bad_maps'] += 1
+            self.get_logger().warning(f'refused a scene: {exc}', throttle_duration_sec=5.0)
+            return
+        free = cost_values != LETHAL
+        h, w = free.shape
+        record = {'free': free, 'info': true_cost.info, 'header': true_cost.header,
+                  'redraws': 0,
+                  'min_distance': self.get_parameter('min_distance').value * min(h, w)}
+        self._scenes[key] = record
+        while len(self._scenes) > 64:
+            self._scenes.popitem(last=False)
+        self.counts['scenes'] += 1
+        pairs = draw_pairs(self.rng, free, self.get_parameter('demos_per_scene').value,
+                           record['min_distance'])
+        for start, goal in pairs:
+            if np.isfinite(start).all():
+                self._queue.append((key, start, goal, 0))
+            else:
+                self.counts['given_up'] += 1
+
+    # ----------------------------------------------------------- requests
+    def _pump(self):
+        now = self.get_clock().now().nanoseconds * 1e-9
+        timeout = self.get_parameter('request_timeout').value
+        for future, (item, sent) in list(self._in_flight.items()):
+            if future.done():
+                del self._in_flight[future]
+                self._on_answer(item, future)
+            elif now - sent > timeout:
+                del self._in_flight[future]
+                future.cancel()
+                self._client.remove_pending_request(future)
+                self.counts['retries'] += 1
+                self._queue.appendleft(item)
+        if not self._queue or now < self._next_try:
+            return
+        if not self._client.service_is_ready():
+            self.get_logger().warning(
+                f'{self._client.srv_name} unavailable; {len(self._queue)} requests wait, '
+                f'retrying in {self._backoff:.1f} s', throttle_duration_sec=5.0)
+            self._next_try = now + self._backoff
+            self._backoff = min(2 * self._backoff, 5.0)
+            return
+        self._backoff = 0.5
+        while self._queue and len(self._in_flight) < 64:
+            item = self._queue.popleft()
+            key, start, goal, _ = item
+            scene = self._scenes.get(key)
+            if scene is None:
+                self.counts['given_up'] += 1
+                continue
+            req = GetPlan.Request()
+            for pose, point in ((req.start, start), (req.goal, goal)):
+                x, y = grid_to_metres(scene['info'], point[None])[0]
+                pose.header.frame_id = scene['header'].frame_id
+                pose.header.stamp = scene['info'].map_load_time
+                pose.pose.position.x, pose.pose.position.y = float(x), float(y)
+                pose.pose.orientation.w = 1.0
+            self._in_flight[self._client.call_async(req)] = (item, now)
+            self.counts['requested'] += 1
+
+    def _on_answer(self, item, future):
+        key, start, goal, tries = item
+        scene = self._scenes.get(key)
+        result = future.result()
+        if scene is None:
+            self.counts['given_up'] += 1
+            return
+        if result is not None and len(result.plan.poses) > 1:
+            path = result.plan
+            path.header.stamp = scene['info'].map_load_time
+            path.header.frame_id = scene['header'].frame_id
+            self._pub.publish(path)
+            self.counts['published'] += 1
+            return
+        if tries == 0:
+            # The planner may not have had this scene's map yet: ask once more first.
+            self.counts['retries'] += 1
+            self._queue.append((key, start, goal, 1))
+            return
+        self.counts['no_path'] += 1
+        if scene['redraws'] >= self.get_parameter('max_redraws').value:
+            self.counts['given_up'] += 1
+            self.get_logger().warning('gave up a demonstration: no path after the redraws',
+                                      throttle_duration_sec=5.0)
+            return
+        scene['redraws'] += 1
+        self.counts['redrawn'] += 1
+        (new_start, new_goal), = draw_pairs(self.rng, scene['free'], 1, scene['min_distance'])
+        if np.isfinite(new_start).all():
+            self._queue.append((key, new_start, new_goal, 1))
+        else:
+            self.counts['given_up'] += 1
+
+
+def main(args=None):
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = Demonstrator()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+
+
+if __name__ == '__main__':
+    main()

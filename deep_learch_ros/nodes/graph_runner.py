@@ -1,0 +1,215 @@
+"""
+``deep-learch-graph``: run the whole node graph here, as separate processes, and report.
+
+There is no ``ros2 launch`` on PyPI, so this starts the same processes as
+``launch/deep_learch.launch.py`` from the console scripts, each with the config file:
+world_publisher, the expert planner (namespace ``/expert``, on ``true_cost``), the
+demonstrator, the learner and the users' planner (on ``learned_costmap``). It watches
+``/diagnostics`` until the learner has done ``--iterations`` iterations, then asks the
+world for one more scene (held out: the learner has not trained on it), waits for its
+learned cost map and a demonstration of it, asks the users' planner for the same
+start and goal, writes a PNG (occupancy, true cost, learned cost, the demonstration and
+the plan) and prints the metrics. Every process gets Ctrl-C at the end.
+"""
+
+import argparse
+import os
+import signal
+import subprocess
+import sys
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import OccupancyGrid, Path
+from nav_msgs.srv import GetPlan
+import numpy as np
+import rclpy
+from rclpy.node import Node
+from std_srvs.srv import Trigger
+
+from .conversions import grid_values, path_points, stamp_key, values_to_cost
+from .qos import DEMONSTRATIONS, LATCHED
+
+NODES = [('world_publisher', []), ('planner', ['-r', '__ns:=/expert']), ('demonstrator', []),
+         ('learner', []), ('planner', [])]
+
+
+def default_config() -> str:
+    """Return the config file shipped with the package (source tree or share/)."""
+    here = os.path.dirname(os.path.abspath(__file__))
+    for candidate in (os.path.join(here, '..', '..', 'config', 'deep_learch.yaml'),
+                      os.path.join(sys.prefix, 'share', 'deep_learch_ros', 'config',
+                                   'deep_learch.yaml')):
+        if os.path.exists(candidate):
+            return os.path.abspath(candidate)
+    raise FileNotFoundError('config/deep_learch.yaml not found; pass --config')
+
+
+class Watcher(Node):
+    """Collect what the graph publishes."""
+
+    def __init__(self, **kwargs):
+        super().__init__('graph_runner', **kwargs)
+        self.grids = {'occupancy': {}, 'true_cost': {}, 'learned_costmap': {}}
+        self.demos = {}
+        self.diagnostics = {}
+        for topic in self.grids:
+            self.create_subscription(OccupancyGrid, topic,
+                                     lambda m, t=topic: self._grid(t, m), LATCHED)
+        self.create_subscription(Path, 'demonstrations', self._demo, DEMONSTRATIONS)
+        self.create_subscription(DiagnosticArray, '/diagnostics', self._diag, 10)
+        self.next_scene = self.create_client(Trigger, '/world_publisher/next')
+        self.get_plan = self.create_client(GetPlan, '/get_plan')
+
+    def _grid(self, topic, msg):
+        self.grids[topic][stamp_key(msg.info.map_load_time)] = msg
+
+    def _demo(self, msg):
+        self.demos.setdefault(stamp_key(msg.header.stamp), []).append(msg)
+
+    def _diag(self, msg):
+        for status in msg.status:
+            if status.name == 'deep_learch_ros: learner':
+                self.diagnostics = {kv.key: kv.value for kv in status.values}
+                self.diagnostics['state'] = status.message
+
+
+def spin_until(node, predicate, timeout):
+    """Spin ``node`` until ``predicate()`` or ``timeout`` seconds; return the predicate."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and not predicate():
+        rclpy.spin_once(node, timeout_sec=0.1)
+    return predicate()
+
+
+def start_graph(config: str, env: dict, log_dir: str, extra=None):
+    """Start the graph's processes; returns them (each in its own process group)."""
+    bin_dir = os.path.dirname(sys.executable)
+    procs = []
+    for name, args in NODES:
+        log = open(os.path.join(log_dir, f'{name}{"_expert" if args else ""}.log'), 'w')
+        cmd = [os.path.join(bin_dir, name), '--ros-args', '--params-file', config, *args,
+               *(extra or {}).get(name, [])]
+        procs.append(subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT,
+                                      start_new_session=True))
+    return procs
+
+
+def stop_graph(procs, timeout=60.0):
+    """Ctrl-C every process group; returns their exit codes."""
+    for proc in procs:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGINT)
+    codes = []
+    for proc in procs:
+        try:
+            codes.append(proc.wait(timeout=timeout))
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            codes.append(proc.wait())
+    return codes
+
+
+def _pose(point, frame, stamp):
+    pose = PoseStamped()
+    pose.header.frame_id = frame
+    pose.header.stamp = stamp
+    pose.pose.position.x, pose.pose.position.y = float(point[0]), float(point[1])
+    pose.pose.orientation.w = 1.0
+    return pose
+
+
+def report(watcher, out_dir, timeout):
+    """Hold out one new scene, plan on its learned cost, draw it; return the metrics."""
+    from ..planning import path_cost
+    from ..plotting import draw_grid, draw_occupancy, draw_path, plt
+    known = set(watcher.grids['occupancy'])
+    assert watcher.next_scene.wait_for_service(timeout_sec=timeout), 'no /world_publisher/next'
+    future = watcher.next_scene.call_async(Trigger.Request())
+    spin_until(watcher, future.done, timeout)
+    fresh = lambda: [k for k in watcher.grids['occupancy'] if k not in known]  # noqa: E731
+    assert spin_until(watcher, lambda: fresh() and fresh()[0] in watcher.grids[
+        'learned_costmap'] and watcher.demos.get(fresh()[0]) and fresh()[0] in watcher.grids[
+        'true_cost'], timeout), 'the held-out scene never got a learned cost and a demo'
+    key = fresh()[0]
+    occupancy = watcher.grids['occupancy'][key]
+    info = occupancy.info
+    demo = watcher.demos[key][0]
+    points = path_points(demo)
+    req = GetPlan.Request()
+    req.start = _pose(points[0], occupancy.header.frame_id, info.map_load_time)
+    req.goal = _pose(points[-1], occupancy.header.frame_id, info.map_load_time)
+    assert watcher.get_plan.wait_for_service(timeout_sec=timeout), 'no /get_plan service'
+    future = watcher.get_plan.call_async(req)
+    assert spin_until(watcher, future.done, timeout), 'the planner did not answer'
+    plan_points = path_points(future.result().plan)
+    to_grid = (lambda p: (p - (info.origin.position.x, info.origin.position.y))
+               / info.resolution)
+    true_cost = values_to_cost(grid_values(watcher.grids['true_cost'][key]))
+    learned = values_to_cost(grid_values(watcher.grids['learned_costmap'][key]))
+    demo_cost = path_cost(true_cost, to_grid(points))
+    plan_cost = path_cost(true_cost, to_grid(plan_points)) if len(plan_points) > 1 else np.inf
+
+    fig, axes = plt.subplots(1, 3, figsize=(14, 4.6))
+    draw_occupancy(axes[0], grid_values(occupancy), 'occupancy (held-out scene)')
+    image = draw_grid(axes[1], true_cost, 'true cost + demonstration')
+    fig.colorbar(image, ax=axes[1], fraction=0.046)
+    draw_path(axes[1], to_grid(points), 'white')
+    image = draw_grid(axes[2], learned, 'learned_costmap + planner answer (red)')
+    fig.colorbar(image, ax=axes[2], fraction=0.046)
+    draw_path(axes[2], to_grid(points), 'white')
+    if len(plan_points) > 1:
+        draw_path(axes[2], to_grid(plan_points), 'tab:red')
+    fig.tight_layout()
+    png = os.path.join(out_dir, 'graph.png')
+    fig.savefig(png, dpi=100)
+    plt.close(fig)
+    return {'png': png, 'held_out_true_cost_ratio': plan_cost / demo_cost,
+            'planner_points': len(plan_points), **watcher.diagnostics}
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(prog='deep-learch-graph', description=__doc__.split(
+        '\n')[1])
+    parser.add_argument('--config', default=None, help='ros2 params file')
+    parser.add_argument('--out', default='results/graph')
+    parser.add_argument('--iterations', type=int, default=6)
+    parser.add_argument('--timeout', type=float, default=240.0,
+                        help='seconds to wait for the iterations')
+    args = parser.parse_args(argv)
+    config = args.config or default_config()
+    os.makedirs(args.out, exist_ok=True)
+    env = dict(os.environ)
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env.setdefault('ROS_DOMAIN_ID', '42')
+    os.environ.update(env)
+    procs = start_graph(config, env, args.out)
+    rclpy.init()
+    watcher = Watcher()
+    code = 0
+    try:
+        t0 = time.monotonic()
+        done = spin_until(watcher, lambda: int(watcher.diagnostics.get('iteration', 0))
+                          >= args.iterations, args.timeout)
+        print(f'learner: {watcher.diagnostics.get("iteration", 0)} iterations in '
+              f'{time.monotonic() - t0:.0f} s' + ('' if done else ' (timed out)'))
+        metrics = report(watcher, args.out, 60.0)
+        for key, value in metrics.items():
+            print(f'{key:>24}  {value}')
+        code = 0 if done else 1
+    except AssertionError as exc:
+        print(f'deep-learch-graph: error: {exc}', file=sys.stderr)
+        code = 2
+    except KeyboardInterrupt:
+        code = 130
+    finally:
+        codes = stop_graph(procs)
+        watcher.destroy_node()
+        rclpy.shutdown()
+    print(f'node exit codes: {codes}; logs in {args.out}')
+    return code
+
+
+if __name__ == '__main__':
+    sys.exit(main())
