@@ -161,7 +161,8 @@ class LearchTrainer:
                              head='exp' if cfg.exponentiated else 'softplus').to(self.device)
 
     def set_data(self, dataset, split=None) -> None:
-        """Train on ``dataset`` from now on (the network is kept).
+        """
+        Train on ``dataset`` from now on (the network is kept).
 
         ``split`` is (train rows, validation rows); by default the seeded split
         of :func:`split_scenes`. A data set without ``true_cost`` (a stream of

@@ -215,8 +215,8 @@ class LearnerNode(Node):
     def _on_save(self, request, response):
         path = self.save()
         response.success = path is not None
-        response.message = f'saved {path}' if path else 'nothing to save (no checkpoint path ' \
-                                                         'or no training yet)'
+        response.message = (f'saved {path}' if path else
+                            'nothing to save (no checkpoint path or no training yet)')
         return response
 
     # ----------------------------------------------------------- training
