@@ -354,11 +354,21 @@ class LearnerNode(Node):
                 self.buffer.demos[key].append(points[offsets[d]:offsets[d + 1]])
                 self.buffer.counts['demonstrations'] += 1
 
+    def stop_training(self):
+        """Stop the worker thread after its iteration in progress."""
+        self._stop.set()
+        if self._worker.is_alive():
+            self._worker.join(timeout=120)
+
     def shutdown(self):
         """Stop the worker after its iteration, then checkpoint."""
-        self._stop.set()
-        self._worker.join(timeout=120)
+        self.stop_training()
         self.save()
+
+    def destroy_node(self):
+        """Stop training first: the worker must not publish through destroyed handles."""
+        self.stop_training()
+        return super().destroy_node()
 
 
 def main(args=None):

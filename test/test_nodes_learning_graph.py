@@ -1,0 +1,204 @@
+"""The demonstrator and learner nodes with the rest of the graph, over real DDS."""
+
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+
+from deep_learch_ros.learning.checkpoint import load_checkpoint
+from deep_learch_ros.nodes.demonstrator import Demonstrator
+from deep_learch_ros.nodes.learner import LearnerNode
+from deep_learch_ros.nodes.planner import PlannerNode
+from deep_learch_ros.nodes.qos import DEMONSTRATIONS, LATCHED
+from deep_learch_ros.nodes.world_publisher import WorldPublisher
+from deep_learch_ros.planning import path_cost
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import OccupancyGrid, Path as PathMsg
+import numpy as np
+import pytest
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.time import Time
+from ros_helpers import ros_env, RosGraph
+from std_srvs.srv import Trigger
+
+BIN = Path(sys.executable).parent
+LEARNER = [Parameter('model', value='conv_only'), Parameter('width', value=8),
+           Parameter('inner_steps', value=5), Parameter('min_scenes', value=3),
+           Parameter('validation_fraction', value=0.3), Parameter('pending_timeout', value=1.0)]
+
+
+@pytest.fixture
+def graph():
+    g = RosGraph()
+    yield g
+    g.close()
+
+
+def _world(graph, **extra):
+    params = [Parameter('rate', value=0.0), Parameter('size', value=16),
+              Parameter('seed', value=9)] + [Parameter(k, value=v) for k, v in extra.items()]
+    return graph.add(WorldPublisher(context=graph.context, parameter_overrides=params))
+
+
+def _expert(graph):
+    return graph.add(PlannerNode(context=graph.context, namespace='/expert',
+                                 parameter_overrides=[Parameter('cost_topic',
+                                                                value='/true_cost')]))
+
+
+def test_demonstrator_asks_the_expert_and_stamps_paths_with_the_scene(graph):
+    _world(graph)
+    expert = _expert(graph)
+    demonstrator = graph.add(Demonstrator(context=graph.context, parameter_overrides=[
+        Parameter('demos_per_scene', value=5)]))
+    probe = graph.add(Node('probe', context=graph.context))
+    grids, demos = {}, []
+    probe.create_subscription(OccupancyGrid, 'true_cost',
+                              lambda m: grids.__setitem__(m.info.map_load_time.sec * 10 ** 9
+                                                          + m.info.map_load_time.nanosec, m),
+                              LATCHED)
+    probe.create_subscription(PathMsg, 'demonstrations', demos.append, DEMONSTRATIONS)
+    trigger = probe.create_client(Trigger, '/world_publisher/next')
+    for _ in range(2):
+        graph.call(trigger, Trigger.Request())
+    assert graph.spin_until(lambda: len(demos) >= 10, timeout=30)
+    from deep_learch_ros.nodes.conversions import grid_values, path_points, values_to_cost
+    for msg in demos:
+        key = msg.header.stamp.sec * 10 ** 9 + msg.header.stamp.nanosec
+        assert key in grids, 'a demonstration names no scene'
+        info = grids[key].info
+        pts = (path_points(msg) - (info.origin.position.x, info.origin.position.y)) \
+            / info.resolution
+        cost = values_to_cost(grid_values(grids[key]))
+        assert np.isfinite(path_cost(cost, pts))
+        assert np.hypot(*(pts[-1] - pts[0])) >= 0.25 * 16
+    assert demonstrator.counts['published'] == len(demos)
+    assert expert.counts['answered'] >= 10
+    assert not demonstrator.set_parameters([Parameter('demos_per_scene', value=0)])[0].successful
+
+
+def test_learner_trains_publishes_and_pairs_strictly_by_stamp(graph, tmp_path):
+    world = _world(graph)
+    _expert(graph)
+    graph.add(Demonstrator(context=graph.context, parameter_overrides=[
+        Parameter('demos_per_scene', value=6)]))
+    checkpoint = tmp_path / 'learner.pt'
+    learner = graph.add(LearnerNode(context=graph.context, parameter_overrides=LEARNER + [
+        Parameter('checkpoint', value=str(checkpoint))]))
+    probe = graph.add(Node('probe', context=graph.context))
+    learned, occupancy, diagnostics = {}, {}, []
+    probe.create_subscription(OccupancyGrid, 'learned_costmap',
+                              lambda m: learned.__setitem__('last', m), LATCHED)
+    probe.create_subscription(OccupancyGrid, 'occupancy',
+                              lambda m: occupancy.__setitem__(m.info.map_load_time.sec, m),
+                              LATCHED)
+    probe.create_subscription(DiagnosticArray, '/diagnostics', diagnostics.append, 10)
+    stray = probe.create_publisher(PathMsg, 'demonstrations', DEMONSTRATIONS)
+    trigger = probe.create_client(Trigger, '/world_publisher/next')
+    for _ in range(5):
+        graph.call(trigger, Trigger.Request())
+    # A demonstration for a scene nobody published: held, then dropped, never trained on.
+    bogus = PathMsg()
+    bogus.header.frame_id = 'map'
+    bogus.header.stamp = Time(seconds=12345).to_msg()
+    for x in (0.2, 0.9):
+        pose = PoseStamped()
+        pose.pose.position.x = pose.pose.position.y = x
+        bogus.poses.append(pose)
+    stray.publish(bogus)
+    assert graph.spin_until(lambda: learner.iteration >= 2, timeout=120), learner.state
+    assert graph.spin_until(lambda: learner.buffer.counts['dropped_unknown_scene'] == 1, 10)
+    assert 12345 * 10 ** 9 not in learner.buffer.demos
+    assert graph.spin_until(lambda: 'last' in learned and diagnostics, 10)
+    msg = learned['last']
+    newest = max(occupancy)
+    ref = occupancy[newest].info
+    assert msg.info.map_load_time.sec == newest
+    assert (msg.info.width, msg.info.height, msg.info.resolution) == (ref.width, ref.height,
+                                                                      ref.resolution)
+    assert msg.header.frame_id == 'map'
+    values = np.array(msg.data)
+    assert values.min() >= 0 and values.max() <= 99      # finite costs: never lethal/unknown
+    status = diagnostics[-1].status[0]
+    keys = {kv.key: kv.value for kv in status.values}
+    assert int(keys['scenes']) == world.scene_index == 5
+    assert int(keys['demonstrations']) > 0
+    save = probe.create_client(Trigger, '/learner/save')
+    assert graph.call(save, Trigger.Request(), timeout=60).success
+    assert load_checkpoint(str(checkpoint))['iteration'] >= 2
+
+
+def test_learner_refuses_bad_settings():
+    graph = RosGraph()
+    try:
+        with pytest.raises(ValueError, match='eta must be positive'):
+            LearnerNode(context=graph.context, parameter_overrides=[Parameter('eta', value=0.0)])
+    finally:
+        graph.close()
+
+
+def _diagnostic_iteration(env, timeout):
+    """Wait (in a child process) for the learner's diagnostics; return its iteration."""
+    code = (
+        'import rclpy, sys, time\n'
+        'from diagnostic_msgs.msg import DiagnosticArray\n'
+        'rclpy.init(); node = rclpy.create_node("probe"); seen = []\n'
+        'node.create_subscription(DiagnosticArray, "/diagnostics", seen.append, 10)\n'
+        f'deadline = time.monotonic() + {timeout}\n'
+        'while time.monotonic() < deadline:\n'
+        '    rclpy.spin_once(node, timeout_sec=0.2)\n'
+        '    its = [int(kv.value) for m in seen for s in m.status for kv in s.values\n'
+        '           if kv.key == "iteration"]\n'
+        f'    if its and max(its) >= {{need}}:\n'
+        '        print(max(its)); break\n'
+        'else:\n'
+        '    sys.exit("no iteration")\n')
+    return code
+
+
+def _run_probe(env, need, timeout=150):
+    code = _diagnostic_iteration(env, timeout).replace('{need}', str(need))
+    proc = subprocess.run([sys.executable, '-c', code], env=env, capture_output=True,
+                          text=True, timeout=timeout + 30)
+    assert proc.returncode == 0, proc.stderr
+    return int(proc.stdout.strip())
+
+
+def test_learner_process_checkpoints_on_sigint_and_resumes(tmp_path):
+    env = ros_env()
+    checkpoint = tmp_path / 'learner.pt'
+    learner_args = [str(BIN / 'learner'), '--ros-args', '-p', 'model:=conv_only',
+                    '-p', 'width:=8', '-p', 'inner_steps:=5', '-p', 'min_scenes:=3',
+                    '-p', f'checkpoint:={checkpoint}']
+    others = [
+        [str(BIN / 'world_publisher'), '--ros-args', '-p', 'size:=16', '-p', 'rate:=4.0'],
+        [str(BIN / 'planner'), '--ros-args', '-r', '__ns:=/expert', '-p',
+         'cost_topic:=/true_cost'],
+        [str(BIN / 'demonstrator'), '--ros-args', '-p', 'demos_per_scene:=5'],
+    ]
+    start = lambda cmd: subprocess.Popen(cmd, env=env, start_new_session=True,  # noqa: E731
+                                         stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    procs = [start(cmd) for cmd in others]
+    learner = start(learner_args)
+    try:
+        first = _run_probe(env, 2)
+        os.killpg(learner.pid, signal.SIGINT)
+        assert learner.wait(timeout=120) == 0, learner.stdout.read().decode()[-3000:]
+        saved = load_checkpoint(str(checkpoint))['iteration']
+        assert saved >= first
+        learner = start(learner_args)
+        resumed = _run_probe(env, saved + 1)
+        assert resumed >= saved + 1
+    finally:
+        for proc in procs + [learner]:
+            if proc.poll() is None:
+                os.killpg(proc.pid, signal.SIGINT)
+        for proc in procs + [learner]:
+            try:
+                proc.wait(timeout=60)
+            except subprocess.TimeoutExpired:
+                os.killpg(proc.pid, signal.SIGKILL)
+    assert b'resuming from' in learner.stdout.read()
