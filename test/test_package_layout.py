@@ -22,7 +22,9 @@ def test_colcon_build_lays_out_an_ament_python_package(tmp_path):
     prefix = tmp_path / 'install' / 'deep_learch_ros'
     assert (prefix / 'share/ament_index/resource_index/packages/deep_learch_ros').is_file()
     assert (prefix / 'share/deep_learch_ros/package.xml').is_file()
-    assert (prefix / 'lib/deep_learch_ros/deep-learch').is_file()
+    for executable in ('deep-learch', 'deep-learch-graph', 'world_publisher', 'planner',
+                       'demonstrator', 'learner'):
+        assert (prefix / 'lib/deep_learch_ros' / executable).is_file(), executable
     for folder in ('config', 'launch'):
         shipped = sorted(p.name for p in (ROOT / folder).glob('*') if p.is_file())
         installed = sorted(p.name for p in (prefix / 'share/deep_learch_ros' / folder).glob('*'))
