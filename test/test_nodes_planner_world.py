@@ -148,12 +148,14 @@ def test_world_publisher_latches_scenes_with_one_stamp(graph):
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
 def test_node_processes_talk_over_dds_and_exit_cleanly(sig):
     env = ros_env()
-    procs = [subprocess.Popen([str(BIN / 'world_publisher'), '--ros-args', '-p', 'rate:=5.0',
-                               '-p', 'size:=16'], env=env, start_new_session=True,
-                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT),
-             subprocess.Popen([str(BIN / 'planner'), '--ros-args', '-p',
-                               'cost_topic:=true_cost'], env=env, start_new_session=True,
-                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT)]
+    commands = [
+        [str(BIN / 'world_publisher'), '--ros-args', '-p', 'rate:=5.0', '-p', 'size:=16'],
+        [str(BIN / 'planner'), '--ros-args', '-p', 'cost_topic:=true_cost'],
+        [str(BIN / 'demonstrator'), '--ros-args', '-p', 'planner_service:=/get_plan'],
+        [str(BIN / 'learner'), '--ros-args', '-p', 'min_scenes:=1000'],
+    ]
+    procs = [subprocess.Popen(cmd, env=env, start_new_session=True, stdout=subprocess.PIPE,
+                              stderr=subprocess.STDOUT) for cmd in commands]
     try:
         probe = subprocess.run(
             [sys.executable, '-c', PROBE], env=env, capture_output=True, text=True, timeout=90)
@@ -164,7 +166,7 @@ def test_node_processes_talk_over_dds_and_exit_cleanly(sig):
             if proc.poll() is None:
                 proc.send_signal(sig)
         codes = [proc.wait(timeout=30) for proc in procs]
-    assert codes == [0, 0], [p.stdout.read().decode()[-2000:] for p in procs]
+    assert codes == [0, 0, 0, 0], [p.stdout.read().decode()[-2000:] for p in procs]
 
 
 PROBE = """
