@@ -124,15 +124,30 @@ def resolve_device(name: str) -> torch.device:
 
 
 class _Split:
-    """One side of the split: its scenes, network inputs and margin maps."""
+    """One side of the split: its scenes, network inputs and margin maps.
 
-    def __init__(self, dataset, config, device):
+    ``margin_cache`` (a dict) keeps each demonstration's margin map across
+    calls, keyed by its scene id and points, for data that grow between
+    iterations (the learner node).
+    """
+
+    def __init__(self, dataset, config, device, margin_cache=None):
         self.data = dataset
         self.inputs = torch.from_numpy(encode_occupancy(dataset.occupancy)).to(device)
         shape = dataset.occupancy.shape[1:]
-        self.margins = np.stack([
-            margin_map(dataset.demo(d), shape, config.margin_scale, config.margin_sigma)
-            for d in range(dataset.n_demos)]) if dataset.n_demos else np.empty((0, *shape))
+        maps = []
+        self.cache_keys = []
+        for d in range(dataset.n_demos):
+            path = dataset.demo(d)
+            key = (int(dataset.scene_ids[dataset.demo_scene[d]]), path.tobytes())
+            self.cache_keys.append(key)
+            margin = None if margin_cache is None else margin_cache.get(key)
+            if margin is None:
+                margin = margin_map(path, shape, config.margin_scale, config.margin_sigma)
+                if margin_cache is not None:
+                    margin_cache[key] = margin
+            maps.append(margin)
+        self.margins = np.stack(maps) if maps else np.empty((0, *shape))
         self.starts = dataset.demo_points[dataset.demo_offsets[:-1]]
         self.goals = dataset.demo_points[dataset.demo_offsets[1:] - 1]
         self.lengths = demo_lengths(dataset.demo_points, dataset.demo_offsets)
@@ -144,6 +159,7 @@ class LearchTrainer:
     def __init__(self, dataset, config: TrainConfig, device: str = 'cpu', split=None):
         self.config = config
         self.device = resolve_device(device)
+        self._margin_cache = {}
         size = dataset.occupancy.shape[1]
         if dataset.occupancy.shape[2] != size:
             raise ValueError('the networks take square grids, got '
@@ -173,8 +189,12 @@ class LearchTrainer:
                                  self.config.split_seed)
         train, val = split
         self.fingerprint = data_fingerprint(dataset)
-        self.train = _Split(dataset.subset(train), self.config, self.device)
-        self.val = _Split(dataset.subset(val), self.config, self.device)
+        cache = self._margin_cache if dataset.params.get('stream') else None
+        self.train = _Split(dataset.subset(train), self.config, self.device, cache)
+        self.val = _Split(dataset.subset(val), self.config, self.device, cache)
+        if cache is not None:       # forget the demonstrations no longer in the data
+            self._margin_cache = {k: cache[k] for k in self.train.cache_keys
+                                  + self.val.cache_keys}
         if self.train.data.n_demos == 0:
             raise ValueError('the training split has no demonstrations')
 

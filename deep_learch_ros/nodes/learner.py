@@ -176,6 +176,7 @@ class LearnerNode(Node):
         self._stop = threading.Event()
         self._resume_state = None
         self._size = None
+        self.iteration_end = None       # monotonic time the last iteration ended
         self._cost_pub = self.create_publisher(OccupancyGrid, 'learned_costmap', LATCHED)
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.create_subscription(OccupancyGrid, 'occupancy', self._on_occupancy,
@@ -251,6 +252,7 @@ class LearnerNode(Node):
                 continue
             self.iteration = row['iteration']
             self.last_row = row
+            self.iteration_end = time.monotonic()
             self._publish_learned_cost(self.buffer.newest)
             self._publish_diagnostics()
             self.get_logger().info(

@@ -8,7 +8,8 @@ LATCHED = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
                      reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
-#: Demonstrations: reliable, volatile, a deep queue.
-DEMONSTRATIONS = QoSProfile(depth=1000, history=HistoryPolicy.KEEP_LAST,
+#: Demonstrations: reliable, volatile, a deep queue (10,000: a burst of that many is
+#: delivered whole; beyond it the oldest unread ones are dropped by DDS).
+DEMONSTRATIONS = QoSProfile(depth=10000, history=HistoryPolicy.KEEP_LAST,
                             reliability=ReliabilityPolicy.RELIABLE,
                             durability=DurabilityPolicy.VOLATILE)

@@ -628,13 +628,14 @@ def _plan_one(padded, sx, sy, gx, gy, out, work):
     return n, value, cost, status
 
 
-@numba.njit(cache=True, parallel=True)
+@numba.njit(cache=True, parallel=True, nogil=True)
 def _plan_batch(costs, map_index, starts, goals, out, n_points, values, path_costs, status,
                 n_chunks):
     """
     Plan every problem b on ``costs[map_index[b]]``, chunks in parallel.
 
-    Each chunk reuses one workspace and padded map for all its problems.
+    Each chunk reuses one workspace and padded map for all its problems. The
+    GIL is released: a ROS node's callbacks keep running while a batch plans.
     """
     h = costs.shape[1]
     w = costs.shape[2]
