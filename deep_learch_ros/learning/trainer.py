@@ -124,7 +124,8 @@ def resolve_device(name: str) -> torch.device:
 
 
 class _Split:
-    """One side of the split: its scenes, network inputs and margin maps.
+    """
+    One side of the split: its scenes, network inputs and margin maps.
 
     ``margin_cache`` (a dict) keeps each demonstration's margin map across
     calls, keyed by its scene id and points, for data that grow between
