@@ -14,13 +14,13 @@ finite true cost that the best per-cell function of each input explains:
 """
 
 import argparse
-import json
 import os
-import platform
 import sys
 import time
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), '..'))
+
+from common import default_out, write_report  # noqa: E402
 
 from deep_learch_ros.worlds import DemoParams, generate_dataset, OCCUPIED  # noqa: E402
 from deep_learch_ros.worlds.generate import params_with  # noqa: E402
@@ -59,8 +59,7 @@ def main(argv=None):
     parser.add_argument('--demos', type=int, default=20)
     parser.add_argument('--sizes', default='32,64')
     parser.add_argument('--seed', type=int, default=0)
-    parser.add_argument('--out', default=os.path.join(os.path.dirname(__file__), 'results',
-                                                      'generate.json'))
+    parser.add_argument('--out', default=default_out('generate'))
     args = parser.parse_args(argv)
     generate_dataset('lidar', 2, 0, params_with(16), DemoParams(per_scene=2))   # compile
 
@@ -84,11 +83,7 @@ def main(argv=None):
                   f'{row["missing_demos"]} missing'
                   + (f'; R^2 occupancy {row["r2_occupancy_only"]:.3f}, '
                      f'distance {row["r2_obstacle_distance"]:.3f}' if size == 32 else ''))
-    os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
-    with open(args.out, 'w') as f:
-        json.dump({'rows': rows, 'machine': platform.platform(), 'cpus': os.cpu_count()}, f,
-                  indent=2)
-    print(f'wrote {args.out}')
+    write_report(args.out, {'rows': rows})
 
 
 if __name__ == '__main__':

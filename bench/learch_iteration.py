@@ -14,14 +14,14 @@ iteration proper, reported apart). ``--profile`` adds a cProfile of one iteratio
 
 import argparse
 import cProfile
-import json
 import os
-import platform
 import pstats
 import statistics
 import sys
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), '..'))
+
+from common import default_out, write_report  # noqa: E402
 
 from deep_learch_ros.learning.trainer import LearchTrainer, TrainConfig  # noqa: E402
 from deep_learch_ros.worlds import DemoParams, generate_dataset  # noqa: E402
@@ -38,8 +38,7 @@ def main(argv=None):
     parser.add_argument('--width', type=int, default=32)
     parser.add_argument('--repeats', type=int, default=3)
     parser.add_argument('--profile', action='store_true')
-    parser.add_argument('--out', default=os.path.join(os.path.dirname(__file__), 'results',
-                                                      'learch_iteration.json'))
+    parser.add_argument('--out', default=default_out('learch_iteration'))
     args = parser.parse_args(argv)
     data = generate_dataset('fully_observable', args.scenes, 0, params_with(args.size),
                             DemoParams(per_scene=args.demos))
@@ -65,8 +64,7 @@ def main(argv=None):
               'target_seconds_median': statistics.median(r['target_seconds'] for r in rows),
               'projection_seconds_median': statistics.median(r['projection_seconds']
                                                              for r in rows),
-              'eval_seconds_median': statistics.median(r['eval_seconds'] for r in rows),
-              'machine': platform.platform(), 'cpus': os.cpu_count()}
+              'eval_seconds_median': statistics.median(r['eval_seconds'] for r in rows)}
     print(f'median iteration {report["iteration_seconds_median"]:.2f} s (goal: under 15 s)')
     if args.profile:
         profiler = cProfile.Profile()
@@ -74,10 +72,7 @@ def main(argv=None):
         trainer.step()
         profiler.disable()
         pstats.Stats(profiler).sort_stats('cumulative').print_stats(18)
-    os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
-    with open(args.out, 'w') as f:
-        json.dump(report, f, indent=2)
-    print(f'wrote {args.out}')
+    write_report(args.out, report)
 
 
 if __name__ == '__main__':

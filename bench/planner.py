@@ -12,14 +12,14 @@ planner on all cores for ``--batch`` problems on 64x64 maps. Medians of
 """
 
 import argparse
-import json
 import os
-import platform
 import statistics
 import sys
 import time
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), '..'))
+
+from common import default_out, write_report  # noqa: E402
 
 from deep_learch_ros.planning import plan, plan_many  # noqa: E402
 from deep_learch_ros.planning.grid_graph import corner_graph  # noqa: E402
@@ -42,8 +42,7 @@ def main(argv=None):
     parser.add_argument('--repeats', type=int, default=15)
     parser.add_argument('--batch', type=int, default=16000)
     parser.add_argument('--seed', type=int, default=0)
-    parser.add_argument('--out', default=os.path.join(os.path.dirname(__file__), 'results',
-                                                      'planner.json'))
+    parser.add_argument('--out', default=default_out('planner'))
     args = parser.parse_args(argv)
     rng = np.random.default_rng(args.seed)
 
@@ -88,12 +87,8 @@ def main(argv=None):
     report = {'single_core': rows,
               'batch': {'problems': args.batch, 'size': 64, 'seconds': batch_s,
                         'plans_per_second': args.batch / batch_s, 'threads': threads},
-              'repeats': args.repeats, 'machine': platform.platform(),
-              'cpus': os.cpu_count()}
-    os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
-    with open(args.out, 'w') as f:
-        json.dump(report, f, indent=2)
-    print(f'wrote {args.out}')
+              'repeats': args.repeats}
+    write_report(args.out, report)
 
 
 if __name__ == '__main__':

@@ -15,9 +15,7 @@ multi-threaded executors:
 """
 
 import argparse
-import json
 import os
-import platform
 import statistics
 import sys
 import threading
@@ -26,6 +24,8 @@ import time
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ.setdefault('ROS_DOMAIN_ID', '87')
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), '..'))
+
+from common import default_out, write_report  # noqa: E402
 
 from deep_learch_ros.nodes.conversions import cost_to_values, make_grid  # noqa: E402
 from deep_learch_ros.nodes.learner import LearnerNode  # noqa: E402
@@ -164,8 +164,7 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--requests', type=int, default=300)
     parser.add_argument('--demos', type=int, default=10000)
-    parser.add_argument('--out', default=os.path.join(os.path.dirname(__file__), 'results',
-                                                      'ros_graph.json'))
+    parser.add_argument('--out', default=default_out('ros_graph'))
     args = parser.parse_args(argv)
     rclpy.init()
     try:
@@ -181,12 +180,8 @@ def main(argv=None):
               f'{", ".join(f"{v:.1f}" for v in learner["learned_map_latency_ms"])} ms')
     finally:
         rclpy.shutdown()
-    report = {'get_plan': plans, 'learner': learner, 'machine': platform.platform(),
-              'cpus': os.cpu_count()}
-    os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
-    with open(args.out, 'w') as f:
-        json.dump(report, f, indent=2)
-    print(f'wrote {args.out}')
+    report = {'get_plan': plans, 'learner': learner}
+    write_report(args.out, report)
 
 
 if __name__ == '__main__':

@@ -19,12 +19,11 @@ from nav_msgs.srv import GetPlan
 import numpy as np
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
-import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
 from .conversions import (grid_to_metres, grid_values, GridMessageError, LETHAL, stamp_key)
 from .qos import DEMONSTRATIONS, LATCHED
+from .spin import run_node
 from ..worlds.demonstrations import draw_pairs
 
 
@@ -195,18 +194,8 @@ class Demonstrator(Node):
 
 
 def main(args=None):
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = Demonstrator()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
+    """Run the node until Ctrl-C or SIGTERM."""
+    run_node(Demonstrator, args)
 
 
 if __name__ == '__main__':

@@ -26,8 +26,6 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from nav_msgs.msg import OccupancyGrid, Path
 import numpy as np
 from rcl_interfaces.msg import ParameterDescriptor
-import rclpy
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from std_srvs.srv import Trigger
 import torch
@@ -35,6 +33,7 @@ import torch
 from .conversions import (cost_to_values, grid_values, GridMessageError, make_grid,
                           metres_to_grid, path_points, stamp_key)
 from .qos import DEMONSTRATIONS, LATCHED
+from .spin import run_node
 from ..learning.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from ..learning.encoding import encode_occupancy
 from ..learning.trainer import LearchTrainer, TrainConfig
@@ -374,21 +373,8 @@ class LearnerNode(Node):
 
 
 def main(args=None):
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = LearnerNode()
-        executor = MultiThreadedExecutor(num_threads=2)
-        executor.add_node(node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.shutdown()
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
+    """Run the node until Ctrl-C or SIGTERM."""
+    run_node(LearnerNode, args, threads=2, before_destroy=LearnerNode.shutdown)
 
 
 if __name__ == '__main__':

@@ -17,14 +17,13 @@ import threading
 from nav_msgs.msg import OccupancyGrid, Path
 from nav_msgs.srv import GetPlan
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
-import rclpy
 from rclpy.callback_groups import ReentrantCallbackGroup
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 
 from .conversions import (grid_to_metres, grid_values, GridMessageError, make_path,
                           metres_to_grid, stamp_key, values_to_cost)
 from .qos import LATCHED
+from .spin import run_node
 from ..planning import plan, PlanningError
 
 
@@ -127,20 +126,8 @@ class PlannerNode(Node):
 
 
 def main(args=None):
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = PlannerNode()
-        executor = MultiThreadedExecutor(num_threads=2)
-        executor.add_node(node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
+    """Run the node until Ctrl-C or SIGTERM."""
+    run_node(PlannerNode, args, threads=2)
 
 
 if __name__ == '__main__':

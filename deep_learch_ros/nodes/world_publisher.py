@@ -12,14 +12,13 @@ of ``deep-learch generate --seed`` with the same type and size. A scene is publi
 from nav_msgs.msg import OccupancyGrid
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
-import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.time import Time
 from std_srvs.srv import Trigger
 
 from .conversions import cost_to_values, make_grid
 from .qos import LATCHED
+from .spin import run_node
 from ..worlds import DatasetError, KINDS, load_dataset, make_scene
 from ..worlds.generate import params_with, scene_streams
 
@@ -127,21 +126,8 @@ class WorldPublisher(Node):
 
 
 def main(args=None):
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = WorldPublisher()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (DatasetError, ValueError) as exc:
-        print(f'world_publisher: error: {exc}')
-        raise SystemExit(2)
-    finally:
-        if node is not None:
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
+    """Run the node until Ctrl-C or SIGTERM."""
+    run_node(WorldPublisher, args, fatal=(DatasetError, ValueError))
 
 
 if __name__ == '__main__':

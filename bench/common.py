@@ -1,0 +1,19 @@
+"""Shared by the benchmark scripts: where reports go and how they are written."""
+
+import json
+import os
+import platform
+
+
+def default_out(name: str) -> str:
+    """Return ``bench/results/<name>.json``."""
+    return os.path.join(os.path.dirname(os.path.abspath(__file__)), 'results', f'{name}.json')
+
+
+def write_report(path: str, report: dict) -> None:
+    """Write ``report`` with the machine's description as JSON to ``path``; say so."""
+    report = {**report, 'machine': platform.platform(), 'cpus': os.cpu_count()}
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    with open(path, 'w') as f:
+        json.dump(report, f, indent=2)
+    print(f'wrote {path}')
