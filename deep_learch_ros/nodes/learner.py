@@ -19,6 +19,7 @@ checkpoint (and the scenes and demonstrations saved with it) when started again.
 import copy
 from dataclasses import asdict, fields
 import os
+import struct
 import threading
 import time
 
@@ -27,6 +28,7 @@ from nav_msgs.msg import OccupancyGrid, Path
 import numpy as np
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
+from rclpy.serialization import deserialize_message
 from std_srvs.srv import Trigger
 import torch
 
@@ -53,19 +55,40 @@ def stable_split(scene_keys, fraction: float):
     return train, val
 
 
+def serialized_stamp_key(data: bytes) -> int:
+    """
+    Return the header stamp (ns) of a serialized std_msgs/Header-first message.
+
+    CDR puts a 4-byte encapsulation header first (its second byte 1 for little
+    endian), then ``header.stamp.sec`` (int32) and ``nanosec`` (uint32).
+    """
+    order = '<' if data[1] == 1 else '>'
+    sec, nanosec = struct.unpack(order + 'iI', data[4:12])
+    return sec * 1_000_000_000 + nanosec
+
+
 class SceneBuffer:
-    """Scenes and demonstrations received, paired by stamp; bounded; thread-safe."""
+    """
+    Scenes and demonstrations received, paired by stamp; bounded; thread-safe.
+
+    Demonstrations arrive serialized: the subscription callback only reads the
+    stamp and stores the bytes (so it keeps up with thousands per second); the
+    worker decodes them into grid-coordinate polylines when it takes a
+    snapshot, refusing (and counting) a malformed one.
+    """
 
     def __init__(self, max_scenes: int, max_pending: int, pending_timeout: float):
         self.lock = threading.Lock()
         self.scenes = {}             # key -> {'values': int8 [H, W], 'info': MapMetaData, ...}
         self.demos = {}              # key -> list of [n, 2] grid-coordinate polylines
-        self.pending = []            # (arrival time, key, Path)
+        self.raw = {}                # key -> serialized demonstrations not decoded yet
+        self.pending = []            # (arrival time, key, bytes) for unknown scenes
         self.max_scenes = max_scenes
         self.max_pending = max_pending
         self.pending_timeout = pending_timeout
-        self.counts = {'scenes': 0, 'demonstrations': 0, 'dropped_unknown_scene': 0,
-                       'dropped_bad': 0, 'dropped_overflow': 0, 'refused_maps': 0}
+        self.counts = {'scenes': 0, 'received': 0, 'demonstrations': 0,
+                       'dropped_unknown_scene': 0, 'dropped_bad': 0, 'dropped_overflow': 0,
+                       'refused_maps': 0}
         self.newest = None
 
     def add_scene(self, key, values, info, frame_id):
@@ -75,38 +98,35 @@ class SceneBuffer:
                 return
             self.scenes[key] = {'values': values, 'info': info, 'frame_id': frame_id}
             self.demos.setdefault(key, [])
+            self.raw.setdefault(key, [])
             self.newest = key
             self.counts['scenes'] += 1
             while len(self.scenes) > self.max_scenes:
                 oldest = min(self.scenes)
                 del self.scenes[oldest]
-                self.counts['dropped_overflow'] += len(self.demos.pop(oldest, []))
-            waiting, self.pending = self.pending, []
-        for arrival, k, msg in waiting:
-            self.add_demo(k, msg, arrival)
+                self.counts['dropped_overflow'] += len(self.demos.pop(oldest, [])) \
+                    + len(self.raw.pop(oldest, []))
+            waiting = [p for p in self.pending if p[1] == key]
+            self.pending = [p for p in self.pending if p[1] != key]
+            self.raw[key] += [data for _, _, data in waiting]
+            self.counts['received'] += len(waiting)
 
-    def add_demo(self, key, msg: Path, arrival: float):
-        """Store a demonstration of scene ``key``, or hold it while its scene is unknown."""
+    def add_demo(self, data: bytes, arrival: float):
+        """Store a serialized demonstration, or hold it while its scene is unknown."""
+        try:
+            key = serialized_stamp_key(data)
+        except (struct.error, IndexError):
+            self.counts['dropped_bad'] += 1
+            return
         with self.lock:
-            scene = self.scenes.get(key)
-            if scene is None:
-                if len(self.pending) >= self.max_pending:
-                    self.pending.pop(0)
-                    self.counts['dropped_unknown_scene'] += 1
-                self.pending.append((arrival, key, msg))
+            if key in self.scenes:
+                self.raw[key].append(data)
+                self.counts['received'] += 1
                 return
-            points = path_points(msg)
-            info = scene['info']
-            grid = np.stack(metres_to_grid(info, points[:, 0], points[:, 1]), axis=1) \
-                if len(points) else points
-            h, w = scene['values'].shape
-            if len(grid) < 2 or not np.isfinite(grid).all() or (grid < 0).any() \
-                    or (grid[:, 0] > w).any() or (grid[:, 1] > h).any() \
-                    or msg.header.frame_id not in ('', scene['frame_id']):
-                self.counts['dropped_bad'] += 1
-                return
-            self.demos[key].append(grid)
-            self.counts['demonstrations'] += 1
+            if len(self.pending) >= self.max_pending:
+                self.pending.pop(0)
+                self.counts['dropped_unknown_scene'] += 1
+            self.pending.append((arrival, key, data))
 
     def expire(self, now: float):
         """Drop the demonstrations that waited too long for their scene."""
@@ -115,8 +135,42 @@ class SceneBuffer:
             self.counts['dropped_unknown_scene'] += len(self.pending) - len(keep)
             self.pending = keep
 
+    def decode(self):
+        """Decode the stored demonstrations into grid coordinates (the worker's job)."""
+        with self.lock:
+            work = {k: (v, self.scenes[k]) for k, v in self.raw.items() if v}
+            for k in work:
+                self.raw[k] = []
+        decoded = {}
+        bad = 0
+        for key, (items, scene) in work.items():
+            info = scene['info']
+            h, w = scene['values'].shape
+            for data in items:
+                try:
+                    msg = deserialize_message(data, Path)
+                except Exception:             # whatever the bytes, count and go on
+                    bad += 1
+                    continue
+                points = path_points(msg)
+                grid = np.stack(metres_to_grid(info, points[:, 0], points[:, 1]), axis=1) \
+                    if len(points) else points
+                if len(grid) < 2 or not np.isfinite(grid).all() or (grid < 0).any() \
+                        or (grid[:, 0] > w).any() or (grid[:, 1] > h).any() \
+                        or msg.header.frame_id not in ('', scene['frame_id']):
+                    bad += 1
+                    continue
+                decoded.setdefault(key, []).append(grid)
+        with self.lock:
+            for key, paths in decoded.items():
+                if key in self.demos:
+                    self.demos[key] += paths
+                    self.counts['demonstrations'] += len(paths)
+            self.counts['dropped_bad'] += bad
+
     def snapshot(self):
         """Return (Dataset of the scenes with demonstrations, their keys), or (None, [])."""
+        self.decode()
         with self.lock:
             keys = sorted(k for k, d in self.demos.items() if d and k in self.scenes)
             if not keys:
@@ -180,7 +234,8 @@ class LearnerNode(Node):
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.create_subscription(OccupancyGrid, 'occupancy', self._on_occupancy,
                                  LATCHED)
-        self.create_subscription(Path, 'demonstrations', self._on_demo, DEMONSTRATIONS)
+        self.create_subscription(Path, 'demonstrations', self._on_demo, DEMONSTRATIONS,
+                                 raw=True)
         self.create_service(Trigger, '~/save', self._on_save)
         self.create_timer(1.0, self._tick)
         self._load_checkpoint()
@@ -205,8 +260,8 @@ class LearnerNode(Node):
         self.buffer.add_scene(key, values, msg.info, msg.header.frame_id)
         self._publish_learned_cost(key)
 
-    def _on_demo(self, msg: Path):
-        self.buffer.add_demo(stamp_key(msg.header.stamp), msg, time.monotonic())
+    def _on_demo(self, data: bytes):
+        self.buffer.add_demo(data, time.monotonic())
 
     def _tick(self):
         self.buffer.expire(time.monotonic())
