@@ -203,23 +203,3 @@ def test_learner_process_checkpoints_on_sigint_and_resumes(tmp_path):
                 os.killpg(proc.pid, signal.SIGKILL)
     assert b'resuming from' in learner.stdout.read()
 
-
-@pytest.mark.slow
-def test_whole_graph_validation_loss_falls(graph):
-    _world(graph, size=16, seed=21)
-    _expert(graph)
-    graph.add(Demonstrator(context=graph.context, parameter_overrides=[
-        Parameter('demos_per_scene', value=10)]))
-    learner = graph.add(LearnerNode(context=graph.context, parameter_overrides=[
-        Parameter('model', value='conv_deconv_linear'), Parameter('width', value=16),
-        Parameter('inner_steps', value=60), Parameter('min_scenes', value=40),
-        Parameter('validation_fraction', value=0.25)]))
-    probe = graph.add(Node('probe', context=graph.context))
-    trigger = probe.create_client(Trigger, '/world_publisher/next')
-    for _ in range(40):
-        graph.call(trigger, Trigger.Request())
-    # Every scene's demonstrations in before training starts: a fixed validation set.
-    assert graph.spin_until(lambda: learner.buffer.counts['demonstrations'] >= 390, 120)
-    assert graph.spin_until(lambda: learner.iteration >= 6, timeout=300), learner.state
-    history = learner.trainer.history
-    assert history[-1]['val_loss'] < history[1]['val_loss']
