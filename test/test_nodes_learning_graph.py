@@ -202,4 +202,3 @@ def test_learner_process_checkpoints_on_sigint_and_resumes(tmp_path):
             except subprocess.TimeoutExpired:
                 os.killpg(proc.pid, signal.SIGKILL)
     assert b'resuming from' in learner.stdout.read()
-

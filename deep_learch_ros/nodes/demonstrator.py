@@ -22,7 +22,7 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
 from rclpy.node import Node
 
 from .conversions import (grid_to_metres, grid_values, GridMessageError, LETHAL, stamp_key)
-from .qos import DEMONSTRATIONS, LATCHED
+from .qos import DEMONSTRATIONS, EVERY_SCENE
 from .spin import run_node
 from ..worlds.demonstrations import draw_pairs
 
@@ -62,9 +62,9 @@ class Demonstrator(Node):
         self._next_try = 0.0
         self._pub = self.create_publisher(Path, 'demonstrations', DEMONSTRATIONS)
         self.create_subscription(OccupancyGrid, 'occupancy',
-                                 lambda m: self._on_grid('occupancy', m), LATCHED)
+                                 lambda m: self._on_grid('occupancy', m), EVERY_SCENE)
         self.create_subscription(OccupancyGrid, 'true_cost',
-                                 lambda m: self._on_grid('true_cost', m), LATCHED)
+                                 lambda m: self._on_grid('true_cost', m), EVERY_SCENE)
         self._client = self.create_client(GetPlan, self.get_parameter('planner_service').value)
         self.create_timer(0.05, self._pump)
 

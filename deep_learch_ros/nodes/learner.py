@@ -34,7 +34,7 @@ import torch
 
 from .conversions import (cost_to_values, grid_values, GridMessageError, make_grid,
                           metres_to_grid, path_points, stamp_key)
-from .qos import DEMONSTRATIONS, LATCHED
+from .qos import DEMONSTRATIONS, EVERY_SCENE, LATCHED
 from .spin import run_node
 from ..learning.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from ..learning.encoding import encode_occupancy
@@ -233,7 +233,7 @@ class LearnerNode(Node):
         self._cost_pub = self.create_publisher(OccupancyGrid, 'learned_costmap', LATCHED)
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.create_subscription(OccupancyGrid, 'occupancy', self._on_occupancy,
-                                 LATCHED)
+                                 EVERY_SCENE)
         self.create_subscription(Path, 'demonstrations', self._on_demo, DEMONSTRATIONS,
                                  raw=True)
         self.create_service(Trigger, '~/save', self._on_save)

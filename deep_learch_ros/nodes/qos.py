@@ -13,3 +13,10 @@ LATCHED = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
 DEMONSTRATIONS = QoSProfile(depth=10000, history=HistoryPolicy.KEEP_LAST,
                             reliability=ReliabilityPolicy.RELIABLE,
                             durability=DurabilityPolicy.VOLATILE)
+
+#: For a node that must see every scene, not only the latest (demonstrator, learner): the
+#: same durability, but a reader queue of 50, so scenes that arrive while its callbacks are
+#: busy are not overwritten.
+EVERY_SCENE = QoSProfile(depth=50, history=HistoryPolicy.KEEP_LAST,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
