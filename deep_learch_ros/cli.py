@@ -199,20 +199,13 @@ def _training_figures(runs, dataset, out, device):
 
 def _held_out_costs(state, dataset, device, scenes='validation'):
     """Return (learned costs [N, H, W], the data set they are for) of a checkpoint."""
-    import torch
-
-    from .learning.encoding import encode_occupancy
-    from .learning.trainer import data_fingerprint, network_from_checkpoint
+    from .learning.trainer import data_fingerprint, network_from_checkpoint, predict_costs
     from .worlds import split_scenes
     net, config = network_from_checkpoint(state, dataset.occupancy.shape[1], device)
     if scenes == 'validation' and state['data'] == data_fingerprint(dataset):
         _, val = split_scenes(dataset.n_scenes, config.validation_fraction, config.split_seed)
         dataset = dataset.subset(val)
-    inputs = torch.from_numpy(encode_occupancy(dataset.occupancy)).to(device)
-    with torch.no_grad():
-        costs = np.concatenate([net(inputs[k:k + 256]).double().cpu().numpy()
-                                for k in range(0, len(inputs), 256)])
-    return costs, dataset
+    return predict_costs(net, dataset.occupancy), dataset
 
 
 def cmd_evaluate(args) -> int:

@@ -104,6 +104,22 @@ class TrainConfig:
         return self.eta
 
 
+@torch.no_grad()
+def predict_costs(net, inputs: torch.Tensor, batch: int = 256) -> np.ndarray:
+    """
+    Return costs [N, H, W] (float64, numpy) of ``net`` in eval mode for inputs [N, C, H, W].
+
+    ``inputs`` may also be occupancy int8 [N, H, W]; they are then encoded and
+    moved to the network's device.
+    """
+    net.eval()
+    if inputs.ndim == 3:
+        inputs = torch.from_numpy(encode_occupancy(np.asarray(inputs)))
+    inputs = inputs.to(next(net.parameters()).device)
+    return np.concatenate([net(inputs[k:k + batch]).double().cpu().numpy()
+                           for k in range(0, len(inputs), batch)])
+
+
 def data_fingerprint(dataset) -> dict:
     """Return what identifies a data set: kind, sizes, seed and a checksum of its demos."""
     if dataset.params.get('stream'):
@@ -200,13 +216,9 @@ class LearchTrainer:
             raise ValueError('the training split has no demonstrations')
 
     # ------------------------------------------------------------------ costs
-    @torch.no_grad()
-    def costs(self, inputs: torch.Tensor, batch: int = 256) -> np.ndarray:
+    def costs(self, inputs: torch.Tensor) -> np.ndarray:
         """Return the network's costs [N, H, W] (float64) for inputs [N, C, H, W], eval mode."""
-        self.net.eval()
-        out = [self.net(inputs[k:k + batch]).double().cpu().numpy()
-               for k in range(0, len(inputs), batch)]
-        return np.concatenate(out)
+        return predict_costs(self.net, inputs)
 
     # ------------------------------------------------------------- iteration
     def project(self, targets: np.ndarray, mask: np.ndarray) -> float:

@@ -30,15 +30,13 @@ from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
 from std_srvs.srv import Trigger
-import torch
 
 from .conversions import (cost_to_values, grid_values, GridMessageError, make_grid,
                           metres_to_grid, path_points, stamp_key)
 from .qos import DEMONSTRATIONS, EVERY_SCENE, LATCHED
 from .spin import run_node
 from ..learning.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
-from ..learning.encoding import encode_occupancy
-from ..learning.trainer import LearchTrainer, TrainConfig
+from ..learning.trainer import LearchTrainer, predict_costs, TrainConfig
 from ..worlds.dataset import Dataset
 
 _TRAIN_DEFAULTS = TrainConfig(width=16)
@@ -320,10 +318,7 @@ class LearnerNode(Node):
             net = self._inference_net
             if scene is None or net is None:
                 return
-            inputs = torch.from_numpy(encode_occupancy(scene['values'][None]))
-            device = next(net.parameters()).device
-            with torch.no_grad():
-                cost = net(inputs.to(device))[0].double().cpu().numpy()
+            cost = predict_costs(net, scene['values'][None])[0]
         values = cost_to_values(cost, self.get_parameter('cost_max').value)
         info = scene['info']
         msg = make_grid(values, info.resolution, (info.origin.position.x,
