@@ -84,10 +84,9 @@ def demonstrate(true_costs: np.ndarray, rngs, params: DemoParams, progress=None)
     for round_ in range(params.max_redraws + 1):
         if not todo:
             break
-        index = np.array([s for s, _ in todo])
-        batch = plan_many(costs, pairs[index, [k for _, k in todo], 0],
-                          pairs[index, [k for _, k in todo], 1], map_index=index,
-                          progress=progress)
+        index, slot = (np.array(v) for v in zip(*todo))
+        batch = plan_many(costs, pairs[index, slot, 0], pairs[index, slot, 1],
+                          map_index=index, progress=progress)
         failed = []
         for b, (s, k) in enumerate(todo):
             if batch.status[b] == OK:
