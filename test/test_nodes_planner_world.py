@@ -158,7 +158,7 @@ def test_node_processes_talk_over_dds_and_exit_cleanly(sig):
                               stderr=subprocess.STDOUT) for cmd in commands]
     try:
         probe = subprocess.run(
-            [sys.executable, '-c', PROBE], env=env, capture_output=True, text=True, timeout=90)
+            [sys.executable, '-c', PROBE], env=env, capture_output=True, text=True, timeout=150)
         assert probe.returncode == 0, probe.stdout + probe.stderr
         assert int(probe.stdout.strip()) > 1
     finally:
@@ -192,6 +192,13 @@ while time.monotonic() < deadline:
     time.sleep(0.2)
 else:
     sys.exit('never got a plan')
+# Signals are for running nodes: one killed while still importing torch dies the
+# default way, as any Python process does.
+names = {'world_publisher', 'planner', 'demonstrator', 'learner'}
+while time.monotonic() < deadline + 60 and names - set(node.get_node_names()):
+    rclpy.spin_once(node, timeout_sec=0.2)
+if names - set(node.get_node_names()):
+    sys.exit(f'never saw {names - set(node.get_node_names())}')
 node.destroy_node()
 rclpy.shutdown()
 """

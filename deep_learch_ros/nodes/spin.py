@@ -1,30 +1,75 @@
-"""The one ``main`` every node shares: init, spin, clean shutdown on Ctrl-C and SIGTERM."""
+"""
+The one ``main`` every node shares: init, spin, clean shutdown on Ctrl-C and SIGTERM.
 
+rclpy's own signal handlers shut the context down from another thread at any
+moment, which races the executor (an ``RCLError`` out of the wait set, a node
+teardown that hangs in the middle layer). Here SIGINT and SIGTERM only set a
+flag; the main thread sees it within ``POLL_S``, stops spinning and tears down
+in order: executor, ``before_destroy`` (the learner checkpoints), node, context.
+A second signal while that runs ends the process the default way.
+"""
+
+import signal
 import sys
+import threading
 
 import rclpy
 from rclpy.executors import (ExternalShutdownException, MultiThreadedExecutor,
                              SingleThreadedExecutor)
+from rclpy.signals import SignalHandlerOptions
+
+# How often the main thread looks at the stop flag while idle (s): a bound on
+# the reaction time to a signal, at no measurable CPU cost.
+POLL_S = 0.2
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
+class StopFlag:
+    """Set by SIGINT or SIGTERM; a second signal gets the default action."""
+
+    def __init__(self):
+        self.event = threading.Event()
+        self.previous = {}
+
+    def install(self) -> None:
+        """Take over SIGINT and SIGTERM (main thread only)."""
+        for sig in STOP_SIGNALS:
+            self.previous[sig] = signal.signal(sig, self._on_signal)
+
+    def restore(self) -> None:
+        """Give the signals back to whoever had them."""
+        for sig, handler in self.previous.items():
+            signal.signal(sig, handler)
+
+    def _on_signal(self, signum, frame):
+        if self.event.is_set():
+            signal.signal(signum, signal.SIG_DFL)
+            signal.raise_signal(signum)
+        self.event.set()
 
 
 def run_node(make_node, args=None, threads: int = 1, before_destroy=None,
              fatal=(ValueError,)) -> None:
     """
-    Create the node with ``make_node()``, spin it, and shut down cleanly.
+    Create the node with ``make_node()``, spin it until a stop signal, shut down cleanly.
 
     ``threads`` > 1 spins a MultiThreadedExecutor; ``before_destroy(node)`` runs
     before the node is destroyed (the learner checkpoints there). An exception
     of a ``fatal`` type while creating the node (a bad setting or file) ends the
     process with status 2 and one line.
     """
-    rclpy.init(args=args)
+    stop = StopFlag()
+    stop.install()
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = None
+    executor = None
     try:
         node = make_node()
         executor = MultiThreadedExecutor(num_threads=threads) if threads > 1 \
             else SingleThreadedExecutor()
         executor.add_node(node)
-        executor.spin()
+        while not stop.event.is_set() and rclpy.ok():
+            executor.spin_once(timeout_sec=POLL_S)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except fatal as exc:
@@ -33,9 +78,11 @@ def run_node(make_node, args=None, threads: int = 1, before_destroy=None,
         print(f'error: {exc}', file=sys.stderr)
         raise SystemExit(2)
     finally:
+        if executor is not None:
+            executor.shutdown()
         if node is not None:
             if before_destroy is not None:
                 before_destroy(node)
             node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
+        rclpy.try_shutdown()
+        stop.restore()
