@@ -3,22 +3,27 @@
 Usage: python bench/ros_graph.py [--requests 300] [--demos 10000]
                                  [--out bench/results/ros_graph.json]
 
-Real rclpy nodes over real DDS (loopback, a domain of its own), in one process with
-multi-threaded executors:
+The planner and the learner run as they do for users: separate processes started from
+the console scripts, over real DDS (loopback, a domain of their own); this script is
+the client, the publisher and the subscriber.
 
 1. GetPlan round trip on a 128x128 cost map (random costs 1..9, random start and goal),
-   p50 and p99, client call to answer, the planner node answering with Field D*.
-2. Demonstrations ingested per second by the learner while it trains: ``--demos`` paths
-   published as fast as a publisher can, for scenes the learner has; how many arrived.
-3. Time from the end of a learner iteration to its learned cost map arriving at a
-   subscriber.
+   p50 and p99, client call to answer; beside it, the core planner's own time on the
+   same requests in this process (what the ROS layer adds is the difference).
+2. Demonstrations ingested per second by the learner (a) idle, before it trains, and
+   (b) while it trains: ``--demos`` paths published as fast as a publisher can, for
+   scenes the learner has; counted from its ``/diagnostics``.
+3. Time from the end of a learner iteration (its training process's wall clock) to the
+   learned cost map arriving here.
 """
 
 import argparse
 import os
+import signal
 import statistics
+import subprocess
 import sys
-import threading
+import tempfile
 import time
 
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
@@ -27,26 +32,22 @@ sys.path.insert(0, os.path.join(os.path.dirname(__file__), '..'))
 
 from common import default_out, write_report  # noqa: E402
 
-from deep_learch_ros.nodes.conversions import cost_to_values, make_grid  # noqa: E402
-from deep_learch_ros.nodes.learner import LearnerNode  # noqa: E402
-from deep_learch_ros.nodes.planner import PlannerNode  # noqa: E402
+from deep_learch_ros.nodes.conversions import (cost_to_values, make_grid,  # noqa: E402
+                                               metres_to_grid, values_to_cost)
 from deep_learch_ros.nodes.qos import DEMONSTRATIONS, LATCHED  # noqa: E402
+from deep_learch_ros.planning import plan  # noqa: E402
 from deep_learch_ros.worlds import generate_dataset  # noqa: E402
 from deep_learch_ros.worlds.generate import params_with  # noqa: E402
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from geometry_msgs.msg import PoseStamped  # noqa: E402
 from nav_msgs.msg import OccupancyGrid, Path  # noqa: E402
 from nav_msgs.srv import GetPlan  # noqa: E402
 import numpy as np  # noqa: E402
 import rclpy  # noqa: E402
-from rclpy.executors import MultiThreadedExecutor  # noqa: E402
-from rclpy.parameter import Parameter  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.time import Time  # noqa: E402
 
-
-def _spin(executor):
-    thread = threading.Thread(target=executor.spin, daemon=True)
-    thread.start()
-    return thread
+BIN = os.path.dirname(sys.executable)
 
 
 def _pose(x, y):
@@ -57,107 +58,156 @@ def _pose(x, y):
     return pose
 
 
-def get_plan_round_trips(n_requests: int) -> dict:
-    """Time ``n_requests`` GetPlan calls on a 128x128 map; return p50/p99 in ms."""
-    planner = PlannerNode(parameter_overrides=[Parameter('cost_topic', value='bench_map')])
-    server = MultiThreadedExecutor(num_threads=2)
-    server.add_node(planner)
-    _spin(server)
-    client_node = rclpy.create_node('bench_client')
-    pub = client_node.create_publisher(OccupancyGrid, 'bench_map', LATCHED)
-    rng = np.random.default_rng(0)
-    pub.publish(make_grid(cost_to_values(rng.uniform(1, 9, (128, 128))), 0.1, (0.0, 0.0),
-                          'map', Time(seconds=1).to_msg()))
-    client = client_node.create_client(GetPlan, 'get_plan')
-    client.wait_for_service(timeout_sec=30)
-    deadline = time.monotonic() + 30
-    while planner.counts['maps'] == 0 and time.monotonic() < deadline:
-        rclpy.spin_once(client_node, timeout_sec=0.05)
-    times = []
-    for k in range(n_requests + 10):
-        req = GetPlan.Request()
-        req.start, req.goal = _pose(*rng.uniform(0, 12.8, 2)), _pose(*rng.uniform(0, 12.8, 2))
-        t0 = time.perf_counter()
-        future = client.call_async(req)
-        rclpy.spin_until_future_complete(client_node, future, timeout_sec=30)
-        dt = time.perf_counter() - t0
-        assert future.result() is not None and len(future.result().plan.poses) > 1
-        if k >= 10:                     # the first calls warm DDS and the JIT caches
-            times.append(dt * 1e3)
-    server.shutdown()
-    planner.destroy_node()
-    client_node.destroy_node()
-    times.sort()
-    return {'requests': n_requests, 'p50_ms': statistics.median(times),
-            'p99_ms': times[int(0.99 * (len(times) - 1))], 'max_ms': times[-1]}
+def _start(name, *params, log):
+    cmd = [os.path.join(BIN, name), '--ros-args']
+    for p in params:
+        cmd += ['-p', p]
+    return subprocess.Popen(cmd, start_new_session=True, stdout=log, stderr=subprocess.STDOUT)
 
 
-def learner_figures(n_demos: int) -> dict:
-    """Return ingestion rate while training, losses, and learned-map latency."""
-    data = generate_dataset('fully_observable', 40, 0, params_with(32))
-    learner = LearnerNode(parameter_overrides=[
-        Parameter('width', value=16), Parameter('inner_steps', value=100),
-        Parameter('min_scenes', value=20), Parameter('max_pending', value=n_demos)])
-    executor = MultiThreadedExecutor(num_threads=2)
-    executor.add_node(learner)
-    _spin(executor)
-    node = rclpy.create_node('bench_source')
-    occ_pub = node.create_publisher(OccupancyGrid, 'occupancy', LATCHED)
-    demo_pub = node.create_publisher(Path, 'demonstrations', DEMONSTRATIONS)
-    arrivals = []
-    node.create_subscription(OccupancyGrid, 'learned_costmap',
-                             lambda m: arrivals.append(time.monotonic()), LATCHED)
-    stamps = []
-    for k in range(data.n_scenes):
-        stamp = Time(seconds=10 + k).to_msg()
-        stamps.append(stamp)
-        occ_pub.publish(make_grid(data.occupancy[k], 0.1, (0.0, 0.0), 'map', stamp))
-        time.sleep(0.02)
-    deadline = time.monotonic() + 30
-    while learner.buffer.counts['scenes'] < data.n_scenes and time.monotonic() < deadline:
-        rclpy.spin_once(node, timeout_sec=0.05)
-    msgs = []
-    for d in range(data.n_demos):          # the data set's demonstrations, in metres
-        msg = Path()
-        msg.header.frame_id = 'map'
-        msg.header.stamp = stamps[data.demo_scene[d]]
-        msg.poses = [_pose(*(0.1 * p)) for p in data.demo(d)]
-        msgs.append(msg)
-    for msg in msgs:                        # the learner starts training on these
-        demo_pub.publish(msg)
-    deadline = time.monotonic() + 120
-    while learner.iteration < 1 and time.monotonic() < deadline:
-        rclpy.spin_once(node, timeout_sec=0.05)
-    before = learner.buffer.counts['demonstrations']
-    t0 = time.perf_counter()
-    for k in range(n_demos):                # a burst while it trains
-        demo_pub.publish(msgs[k % len(msgs)])
-    sent_s = time.perf_counter() - t0
-    deadline = time.monotonic() + 120
-    while learner.buffer.counts['demonstrations'] - before < n_demos \
-            and time.monotonic() < deadline:
-        time.sleep(0.01)
-    ingest_s = time.perf_counter() - t0
-    received = learner.buffer.counts['demonstrations'] - before
-    training_during = learner.state == 'training'
-    # Latency: iteration end (learner clock) to arrival here, over a few iterations.
-    latencies = []
-    seen = learner.iteration
-    deadline = time.monotonic() + 300
-    while len(latencies) < 3 and time.monotonic() < deadline:
+def _stop(proc):
+    if proc.poll() is None:
+        os.killpg(proc.pid, signal.SIGINT)
+    try:
+        proc.wait(timeout=120)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+
+
+def _spin_until(node, predicate, timeout):
+    deadline = time.monotonic() + timeout
+    while not predicate() and time.monotonic() < deadline:
         rclpy.spin_once(node, timeout_sec=0.01)
-        if learner.iteration > seen and arrivals and learner.iteration_end is not None \
-                and arrivals[-1] >= learner.iteration_end:
-            latencies.append((arrivals[-1] - learner.iteration_end) * 1e3)
-            seen = learner.iteration
-    learner.stop_training()
-    executor.shutdown()
-    learner.destroy_node()
-    node.destroy_node()
-    return {'demonstrations_sent': n_demos, 'demonstrations_received': received,
-            'publish_seconds': sent_s, 'ingest_seconds': ingest_s,
-            'ingested_per_second': received / ingest_s, 'trained_meanwhile': training_during,
-            'learned_map_latency_ms': latencies}
+    return predicate()
+
+
+def get_plan_round_trips(n_requests: int, log) -> dict:
+    """Time ``n_requests`` GetPlan calls on a 128x128 map; return p50/p99 in ms."""
+    planner = _start('planner', 'cost_topic:=bench_map', log=log)
+    node = rclpy.create_node('bench_client')
+    try:
+        pub = node.create_publisher(OccupancyGrid, 'bench_map', LATCHED)
+        rng = np.random.default_rng(0)
+        msg = make_grid(cost_to_values(rng.uniform(1, 9, (128, 128))), 0.1, (0.0, 0.0),
+                        'map', Time(seconds=1).to_msg())
+        pub.publish(msg)
+        cost = values_to_cost(np.array(msg.data, dtype=np.int8).reshape(128, 128))
+        client = node.create_client(GetPlan, 'get_plan')
+        assert client.wait_for_service(timeout_sec=60), 'no planner'
+        executor = SingleThreadedExecutor()      # a client keeps its executor
+        executor.add_node(node)
+        times, core = [], []
+        for k in range(n_requests + 20):
+            req = GetPlan.Request()
+            req.start = _pose(*rng.uniform(0, 12.8, 2))
+            req.goal = _pose(*rng.uniform(0, 12.8, 2))
+            t0 = time.perf_counter()
+            future = client.call_async(req)
+            executor.spin_until_future_complete(future, timeout_sec=30)
+            dt = time.perf_counter() - t0
+            if future.result() is None or len(future.result().plan.poses) < 2:
+                continue                  # the planner has not got the map yet
+            if k >= 20:                   # the first calls warm DDS and the JIT caches
+                times.append(dt * 1e3)
+                start = metres_to_grid(msg.info, req.start.pose.position.x,
+                                       req.start.pose.position.y)
+                goal = metres_to_grid(msg.info, req.goal.pose.position.x,
+                                      req.goal.pose.position.y)
+                t0 = time.perf_counter()
+                plan(cost, start, goal)
+                core.append((time.perf_counter() - t0) * 1e3)
+    finally:
+        node.destroy_node()
+        _stop(planner)
+    times.sort()
+    return {'requests': len(times), 'p50_ms': statistics.median(times),
+            'p99_ms': times[int(0.99 * (len(times) - 1))], 'max_ms': times[-1],
+            'core_plan_p50_ms': statistics.median(core)}
+
+
+class Diagnostics:
+    """The learner's latest /diagnostics values, as numbers."""
+
+    def __init__(self, node):
+        self.values = {}
+        node.create_subscription(DiagnosticArray, '/diagnostics', self._on, 10)
+
+    def _on(self, msg):
+        for status in msg.status:
+            if status.name.endswith('learner'):
+                self.values = {kv.key: float(kv.value) for kv in status.values}
+                self.values['training'] = status.message == 'training'
+
+    def get(self, key, default=0.0):
+        return self.values.get(key, default)
+
+
+def _burst(node, diag, pub, msgs, n, timeout=180):
+    """Publish ``n`` demonstrations at once; return (received, publish s, ingest s)."""
+    before = diag.get('received')
+    t0 = time.perf_counter()
+    for k in range(n):
+        pub.publish(msgs[k % len(msgs)])
+    sent_s = time.perf_counter() - t0
+    _spin_until(node, lambda: diag.get('received') - before >= n, timeout)
+    # The count arrives with the next diagnostics (once a second): take the time it says.
+    return diag.get('received') - before, sent_s, time.perf_counter() - t0
+
+
+def learner_figures(n_demos: int, log) -> dict:
+    """Return ingestion rates idle and while training, and learned-map latency."""
+    data = generate_dataset('fully_observable', 40, 0, params_with(32))
+    tmp = tempfile.mkdtemp(prefix='bench_learner_')
+    learner = _start('learner', 'width:=16', 'inner_steps:=100', 'min_scenes:=1000',
+                     f'max_pending:={n_demos}', f'max_demos_per_scene:={n_demos}',
+                     f'checkpoint:={tmp}/learner.pt', log=log)
+    node = rclpy.create_node('bench_source')
+    try:
+        diag = Diagnostics(node)
+        occ_pub = node.create_publisher(OccupancyGrid, 'occupancy', LATCHED)
+        demo_pub = node.create_publisher(Path, 'demonstrations', DEMONSTRATIONS)
+        arrivals = []
+        node.create_subscription(OccupancyGrid, 'learned_costmap',
+                                 lambda m: arrivals.append(time.time()), LATCHED)
+        assert _spin_until(node, lambda: demo_pub.get_subscription_count() > 0, 60)
+        stamps = []
+        for k in range(data.n_scenes):
+            stamps.append(Time(seconds=10 + k).to_msg())
+            occ_pub.publish(make_grid(data.occupancy[k], 0.1, (0.0, 0.0), 'map', stamps[-1]))
+            _spin_until(node, lambda: diag.get('scenes') > k, 5)
+        msgs = []
+        for d in range(data.n_demos):          # the data set's demonstrations, in metres
+            msg = Path()
+            msg.header.frame_id = 'map'
+            msg.header.stamp = stamps[data.demo_scene[d]]
+            msg.poses = [_pose(*(0.1 * p)) for p in data.demo(d)]
+            msgs.append(msg)
+        # (a) idle: min_scenes is out of reach, so it never trains on these.
+        idle = _burst(node, diag, demo_pub, msgs, n_demos)
+        _stop(learner)                 # checkpoint path set: its journal keeps the input
+        learner = _start('learner', 'width:=16', 'inner_steps:=100', 'min_scenes:=20',
+                         f'max_pending:={n_demos}', f'max_demos_per_scene:={2 * n_demos}',
+                         f'checkpoint:={tmp}/learner.pt', log=log)
+        assert _spin_until(node, lambda: diag.get('iteration') >= 1, 300), 'never trained'
+        busy = _burst(node, diag, demo_pub, msgs, n_demos)
+        training_during = bool(diag.get('training'))
+        latencies, seen = [], diag.get('iteration')
+        deadline = time.monotonic() + 300
+        while len(latencies) < 3 and time.monotonic() < deadline:
+            rclpy.spin_once(node, timeout_sec=0.01)
+            finished = diag.get('iteration_finished_unix')
+            if diag.get('iteration') > seen and arrivals and arrivals[-1] >= finished:
+                latencies.append((arrivals[-1] - finished) * 1e3)
+                seen = diag.get('iteration')
+    finally:
+        node.destroy_node()
+        _stop(learner)
+    report = {'demonstrations_sent': n_demos, 'trained_meanwhile': training_during,
+              'learned_map_latency_ms': latencies}
+    for name, (received, sent_s, ingest_s) in (('idle', idle), ('training', busy)):
+        report[name] = {'received': int(received), 'publish_seconds': sent_s,
+                        'ingest_seconds': ingest_s, 'per_second': received / ingest_s}
+    return report
 
 
 def main(argv=None):
@@ -167,19 +217,25 @@ def main(argv=None):
     parser.add_argument('--out', default=default_out('ros_graph'))
     args = parser.parse_args(argv)
     rclpy.init()
+    os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
+    log = open(os.path.splitext(args.out)[0] + '_nodes.log', 'w')
     try:
-        plans = get_plan_round_trips(args.requests)
+        plans = get_plan_round_trips(args.requests, log)
         print(f'GetPlan 128x128: p50 {plans["p50_ms"]:.2f} ms, p99 {plans["p99_ms"]:.2f} ms '
-              f'over {plans["requests"]} requests (goal: p50 under 10 ms)')
-        learner = learner_figures(args.demos)
-        print(f'learner ingested {learner["demonstrations_received"]} of '
-              f'{learner["demonstrations_sent"]} demonstrations in '
-              f'{learner["ingest_seconds"]:.2f} s = {learner["ingested_per_second"]:.0f}/s '
-              f'while training (goal: 2,000/s, none lost)')
+              f'over {plans["requests"]} requests (goal: p50 under 10 ms); the core '
+              f'planner alone: p50 {plans["core_plan_p50_ms"]:.2f} ms')
+        learner = learner_figures(args.demos, log)
+        for name in ('idle', 'training'):
+            r = learner[name]
+            print(f'learner {name}: {r["received"]} of {learner["demonstrations_sent"]} '
+                  f'demonstrations in {r["ingest_seconds"]:.2f} s = {r["per_second"]:.0f}/s '
+                  f'(published in {r["publish_seconds"]:.2f} s)')
+        print(f'trained meanwhile: {learner["trained_meanwhile"]} (goal: 2,000/s, none lost)')
         print(f'end of iteration to learned_costmap at a subscriber: '
               f'{", ".join(f"{v:.1f}" for v in learner["learned_map_latency_ms"])} ms')
     finally:
         rclpy.shutdown()
+        log.close()
     report = {'get_plan': plans, 'learner': learner}
     write_report(args.out, report)
 

@@ -20,8 +20,8 @@ def next_domain_id() -> int:
 class RosGraph:
     """A context of its own, an executor and the nodes of one test."""
 
-    def __init__(self):
-        self.domain_id = next_domain_id()
+    def __init__(self, domain_id=None):
+        self.domain_id = next_domain_id() if domain_id is None else domain_id
         self.context = Context()
         rclpy.init(context=self.context, domain_id=self.domain_id)
         self.executor = MultiThreadedExecutor(num_threads=4, context=self.context)

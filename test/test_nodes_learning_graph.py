@@ -7,12 +7,15 @@ import subprocess
 import sys
 
 from deep_learch_ros.learning.checkpoint import load_checkpoint
+from deep_learch_ros.nodes.conversions import make_grid, make_path
 from deep_learch_ros.nodes.demonstrator import Demonstrator
 from deep_learch_ros.nodes.learner import LearnerNode
 from deep_learch_ros.nodes.planner import PlannerNode
 from deep_learch_ros.nodes.qos import DEMONSTRATIONS, LATCHED
 from deep_learch_ros.nodes.world_publisher import WorldPublisher
 from deep_learch_ros.planning import path_cost
+from deep_learch_ros.worlds import generate_dataset
+from deep_learch_ros.worlds.generate import params_with
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import OccupancyGrid, Path as PathMsg
@@ -202,3 +205,67 @@ def test_learner_process_checkpoints_on_sigint_and_resumes(tmp_path):
             except subprocess.TimeoutExpired:
                 os.killpg(proc.pid, signal.SIGKILL)
     assert b'resuming from' in learner.stdout.read()
+
+
+class _LearnerDiagnostics:
+    """The latest /diagnostics values of the learner, as numbers."""
+
+    def __init__(self, node):
+        self.values = {}
+        node.create_subscription(DiagnosticArray, '/diagnostics', self._on, 10)
+
+    def _on(self, msg):
+        for status in msg.status:
+            if status.name.endswith('learner'):
+                self.values = {kv.key: float(kv.value) for kv in status.values}
+
+    def __getitem__(self, key):
+        return self.values.get(key, -1)
+
+
+def test_learner_killed_mid_iteration_comes_back_with_all_its_input(tmp_path):
+    env = ros_env()
+    graph = RosGraph(domain_id=int(env['ROS_DOMAIN_ID']))
+    checkpoint = tmp_path / 'learner.pt'
+    args = [str(BIN / 'learner'), '--ros-args', '-p', 'model:=conv_only', '-p', 'width:=8',
+            '-p', 'inner_steps:=20', '-p', 'min_scenes:=3', '-p', f'checkpoint:={checkpoint}']
+    log = open(tmp_path / 'learner.log', 'wb')
+    start = lambda: subprocess.Popen(args, env=env, start_new_session=True,  # noqa: E731
+                                     stdout=log, stderr=subprocess.STDOUT)
+    learner = start()
+    try:
+        node = graph.add(Node('source', context=graph.context))
+        diag = _LearnerDiagnostics(node)
+        occ_pub = node.create_publisher(OccupancyGrid, 'occupancy', LATCHED)
+        demo_pub = node.create_publisher(PathMsg, 'demonstrations', DEMONSTRATIONS)
+        assert graph.spin_until(lambda: demo_pub.get_subscription_count() > 0, 90)
+        data = generate_dataset('fully_observable', 4, 5, params_with(16))
+        for k in range(data.n_scenes):
+            occ_pub.publish(make_grid(data.occupancy[k], 0.1, (0.0, 0.0), 'map',
+                                      Time(seconds=100 + k).to_msg()))
+            assert graph.spin_until(lambda: diag['scenes'] == k + 1, 20)
+        for d in range(data.n_demos):
+            demo_pub.publish(make_path(0.1 * data.demo(d), 'map',
+                                       Time(seconds=100 + int(data.demo_scene[d])).to_msg()))
+        assert graph.spin_until(lambda: diag['iteration'] >= 2, 120), diag.values
+        assert diag['received'] == data.n_demos
+        os.killpg(learner.pid, signal.SIGKILL)       # the training process with it
+        learner.wait(timeout=30)
+        seen = diag['iteration']
+        diag.values = {}
+        # Nothing is sent again: the restarted learner has it all from its journal, and
+        # its checkpoint (written after every iteration) is at most one iteration behind.
+        learner = start()
+        assert graph.spin_until(lambda: diag['scenes'] >= 0, 90)
+        assert diag['scenes'] == data.n_scenes
+        assert diag['received'] == data.n_demos
+        assert diag['iteration'] >= seen
+        assert graph.spin_until(lambda: diag['iteration'] > seen, 120)
+        assert diag['demonstrations'] == data.n_demos
+    finally:
+        if learner.poll() is None:
+            os.killpg(learner.pid, signal.SIGINT)
+        assert learner.wait(timeout=60) == 0
+        graph.close()
+        log.close()
+    assert b'resuming from' in (tmp_path / 'learner.log').read_bytes()

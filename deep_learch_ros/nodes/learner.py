@@ -4,20 +4,31 @@ The ``learner`` node: Deep-LEARCH on the scenes and demonstrations it receives.
 Subscribes to ``occupancy`` (the scenes) and ``demonstrations`` (nav_msgs/Path, each
 stamped with its scene's ``map_load_time``). A demonstration is paired strictly by that
 stamp: one for a scene not (yet) received waits in a bounded buffer for
-``pending_timeout`` seconds, then is dropped and counted. Training runs in a worker
-thread, so callbacks are never blocked by it: once ``min_scenes`` scenes have
-demonstrations, each LEARCH iteration trains on everything received so far (a stable
-split by scene stamp keeps ``validation_fraction`` of the scenes held out) and then
-publishes ``learned_costmap`` for the newest scene (same geometry as its occupancy, the
-shared cost mapping of :mod:`.conversions`) and a ``/diagnostics`` status; a scene that
-arrives later gets its learned cost map at once, from the last iteration's network (a
-copy, so publishing never waits for training). ``~/save``
-writes a checkpoint; the node also checkpoints on shutdown and resumes from the
-checkpoint (and the scenes and demonstrations saved with it) when started again.
+``pending_timeout`` seconds, then is dropped and counted. The demonstrations are kept
+serialized (the callback reads only the stamp), so the node takes thousands a second.
+
+Training runs in a process of its own (:mod:`.training_process`), so neither the GIL
+nor the CPU time of training stands between the node's callbacks and DDS. A thread of
+the node hands it the new scenes and demonstrations before each iteration; after each
+iteration it publishes ``learned_costmap`` for the newest scene (same geometry as its
+occupancy, the shared cost mapping of :mod:`.conversions`) and a ``/diagnostics``
+status. A scene that arrives later gets its learned cost map at once, from the last
+iteration's weights. A training process that dies is started again (counted) and
+resumes from the checkpoint.
+
+``~/save`` writes a checkpoint (after the iteration in progress); the node also
+checkpoints on shutdown. With a ``checkpoint`` path, every accepted scene and every
+demonstration is appended to a journal (``<checkpoint stem>.journal``) as it arrives:
+a learner killed at any moment, SIGKILL included, restarts with all of its input and
+resumes from its last checkpoint, losing at most the iteration in progress.
+
+Memory is bounded: ``max_scenes`` scenes (the oldest dropped with their demonstrations,
+counted), ``max_demos_per_scene`` demonstrations each, ``max_pending`` waiting for a
+scene (beyond that, counted drops).
 """
 
-import copy
 from dataclasses import asdict, fields
+import multiprocessing
 import os
 import struct
 import threading
@@ -25,32 +36,22 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from nav_msgs.msg import OccupancyGrid, Path
-import numpy as np
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
-from rclpy.serialization import deserialize_message
+from rclpy.serialization import deserialize_message, serialize_message
+from rclpy.task import Future
 from std_srvs.srv import Trigger
+import torch
 
-from .conversions import (cost_to_values, grid_values, GridMessageError, make_grid,
-                          metres_to_grid, path_points, stamp_key)
+from .conversions import cost_to_values, grid_values, GridMessageError, make_grid, stamp_key
+from .journal import DEMO, Journal, JournalError, read_journal, SCENE
 from .qos import DEMONSTRATIONS, EVERY_SCENE, LATCHED
 from .spin import run_node
-from ..learning.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
-from ..learning.trainer import LearchTrainer, predict_costs, TrainConfig
-from ..worlds.dataset import Dataset
+from .training_process import SceneRecord, stable_split, trainer_main  # noqa: F401
+from ..learning.checkpoint import CheckpointError, load_checkpoint
+from ..learning.trainer import network_from_checkpoint, predict_costs, TrainConfig
 
 _TRAIN_DEFAULTS = TrainConfig(width=16)
-
-
-def stable_split(scene_keys, fraction: float):
-    """Return (train rows, validation rows): a scene is held out by a hash of its stamp."""
-    keys = np.asarray(scene_keys, dtype=np.uint64)
-    score = ((keys * np.uint64(2654435761)) % np.uint64(1 << 32)) / float(1 << 32)
-    val = np.flatnonzero(score < fraction)
-    train = np.flatnonzero(score >= fraction)
-    if len(val) == 0 and len(train) > 1:
-        val, train = train[:1], train[1:]
-    return train, val
 
 
 def serialized_stamp_key(data: bytes) -> int:
@@ -67,49 +68,55 @@ def serialized_stamp_key(data: bytes) -> int:
 
 class SceneBuffer:
     """
-    Scenes and demonstrations received, paired by stamp; bounded; thread-safe.
+    Scenes and serialized demonstrations received, paired by stamp; bounded; thread-safe.
 
-    Demonstrations arrive serialized: the subscription callback only reads the
-    stamp and stores the bytes (so it keeps up with thousands per second); the
-    worker decodes them into grid-coordinate polylines when it takes a
-    snapshot, refusing (and counting) a malformed one.
+    It also remembers what the training process has not been handed yet
+    (:meth:`take_new`), and writes everything it accepts to the journal first.
     """
 
-    def __init__(self, max_scenes: int, max_pending: int, pending_timeout: float):
+    def __init__(self, max_scenes: int, max_demos_per_scene: int, max_pending: int,
+                 pending_timeout: float, journal=None):
         self.lock = threading.Lock()
-        self.scenes = {}             # key -> {'values': int8 [H, W], 'info': MapMetaData, ...}
-        self.demos = {}              # key -> list of [n, 2] grid-coordinate polylines
-        self.raw = {}                # key -> serialized demonstrations not decoded yet
+        self.scenes = {}             # key -> {'values', 'info', 'frame_id', 'raw'}
+        self.demos = {}              # key -> list of serialized demonstrations
         self.pending = []            # (arrival time, key, bytes) for unknown scenes
         self.max_scenes = max_scenes
+        self.max_demos_per_scene = max_demos_per_scene
         self.max_pending = max_pending
         self.pending_timeout = pending_timeout
-        self.counts = {'scenes': 0, 'received': 0, 'demonstrations': 0,
-                       'dropped_unknown_scene': 0, 'dropped_bad': 0, 'dropped_overflow': 0,
-                       'refused_maps': 0}
+        self.journal = journal
+        self.counts = {'scenes': 0, 'received': 0, 'dropped_unknown_scene': 0,
+                       'dropped_bad': 0, 'dropped_overflow': 0, 'refused_maps': 0}
         self.newest = None
+        self._new_scenes, self._new_demos, self._dropped = [], [], []
+        self._live_bytes = 0
 
-    def add_scene(self, key, values, info, frame_id):
-        """Store a scene, then the demonstrations that were waiting for it."""
+    def add_scene(self, key, values, info, frame_id, raw: bytes):
+        """Store a scene (``raw``: its serialized OccupancyGrid), then its waiting demos."""
         with self.lock:
             if key in self.scenes:
                 return
-            self.scenes[key] = {'values': values, 'info': info, 'frame_id': frame_id}
-            self.demos.setdefault(key, [])
-            self.raw.setdefault(key, [])
+            self._journal(SCENE, raw)
+            self.scenes[key] = {'values': values, 'info': info, 'frame_id': frame_id,
+                                'raw': raw}
+            self.demos[key] = []
+            self._live_bytes += len(raw)
+            self._new_scenes.append(key)
             self.newest = key
             self.counts['scenes'] += 1
             while len(self.scenes) > self.max_scenes:
                 oldest = min(self.scenes)
-                del self.scenes[oldest]
-                self.counts['dropped_overflow'] += len(self.demos.pop(oldest, [])) \
-                    + len(self.raw.pop(oldest, []))
+                dropped = self.demos.pop(oldest)
+                self._live_bytes -= len(self.scenes.pop(oldest)['raw']) \
+                    + sum(len(d) for d in dropped)
+                self.counts['dropped_overflow'] += len(dropped)
+                self._dropped.append(oldest)
             waiting = [p for p in self.pending if p[1] == key]
             self.pending = [p for p in self.pending if p[1] != key]
-            self.raw[key] += [data for _, _, data in waiting]
-            self.counts['received'] += len(waiting)
+            for _, _, data in waiting:
+                self._keep(key, data)
 
-    def add_demo(self, data: bytes, arrival: float):
+    def add_demo(self, data: bytes, arrival: float, journal: bool = True):
         """Store a serialized demonstration, or hold it while its scene is unknown."""
         try:
             key = serialized_stamp_key(data)
@@ -117,14 +124,35 @@ class SceneBuffer:
             self.counts['dropped_bad'] += 1
             return
         with self.lock:
+            if journal:
+                self._journal(DEMO, data)
             if key in self.scenes:
-                self.raw[key].append(data)
-                self.counts['received'] += 1
+                self._keep(key, data)
                 return
             if len(self.pending) >= self.max_pending:
                 self.pending.pop(0)
                 self.counts['dropped_unknown_scene'] += 1
             self.pending.append((arrival, key, data))
+
+    def _keep(self, key, data):
+        if len(self.demos[key]) >= self.max_demos_per_scene:
+            self.counts['dropped_overflow'] += 1
+            return
+        self.demos[key].append(data)
+        self._new_demos.append((key, data))
+        self._live_bytes += len(data)
+        self.counts['received'] += 1
+
+    def _journal(self, kind, data):
+        if self.journal is None:
+            return
+        self.journal.append(kind, data)
+        # Compact once the file holds mostly what was dropped since.
+        if self.journal.size > 2 * self._live_bytes + (1 << 20):
+            records = [(SCENE, s['raw']) for s in self.scenes.values()]
+            records += [(DEMO, d) for k in self.scenes for d in self.demos[k]]
+            records += [(DEMO, d) for _, _, d in self.pending]
+            self.journal.rewrite(records)
 
     def expire(self, now: float):
         """Drop the demonstrations that waited too long for their scene."""
@@ -133,62 +161,34 @@ class SceneBuffer:
             self.counts['dropped_unknown_scene'] += len(self.pending) - len(keep)
             self.pending = keep
 
-    def decode(self):
-        """Decode the stored demonstrations into grid coordinates (the worker's job)."""
+    def take_new(self):
+        """Return (new SceneRecords, new (key, bytes) demonstrations, dropped keys)."""
         with self.lock:
-            work = {k: (v, self.scenes[k]) for k, v in self.raw.items() if v}
-            for k in work:
-                self.raw[k] = []
-        decoded = {}
-        bad = 0
-        for key, (items, scene) in work.items():
-            info = scene['info']
-            h, w = scene['values'].shape
-            for data in items:
-                try:
-                    msg = deserialize_message(data, Path)
-                except Exception:             # whatever the bytes, count and go on
-                    bad += 1
-                    continue
-                points = path_points(msg)
-                grid = np.stack(metres_to_grid(info, points[:, 0], points[:, 1]), axis=1) \
-                    if len(points) else points
-                if len(grid) < 2 or not np.isfinite(grid).all() or (grid < 0).any() \
-                        or (grid[:, 0] > w).any() or (grid[:, 1] > h).any() \
-                        or msg.header.frame_id not in ('', scene['frame_id']):
-                    bad += 1
-                    continue
-                decoded.setdefault(key, []).append(grid)
-        with self.lock:
-            for key, paths in decoded.items():
-                if key in self.demos:
-                    self.demos[key] += paths
-                    self.counts['demonstrations'] += len(paths)
-            self.counts['dropped_bad'] += bad
+            scenes = [SceneRecord(k, self.scenes[k]['values'],
+                                  float(self.scenes[k]['info'].resolution),
+                                  (self.scenes[k]['info'].origin.position.x,
+                                   self.scenes[k]['info'].origin.position.y),
+                                  self.scenes[k]['frame_id'])
+                      for k in self._new_scenes if k in self.scenes]
+            demos = [(k, d) for k, d in self._new_demos if k in self.scenes]
+            dropped = self._dropped
+            self._new_scenes, self._new_demos, self._dropped = [], [], []
+        return scenes, demos, dropped
 
-    def snapshot(self):
-        """Return (Dataset of the scenes with demonstrations, their keys), or (None, [])."""
-        self.decode()
+    def resend_all(self):
+        """Mark everything as new (for a training process started again)."""
         with self.lock:
-            keys = sorted(k for k, d in self.demos.items() if d and k in self.scenes)
-            if not keys:
-                return None, []
-            occupancy = np.stack([self.scenes[k]['values'] for k in keys])
-            paths, scene_of = [], []
-            for row, k in enumerate(keys):
-                paths += self.demos[k]
-                scene_of += [row] * len(self.demos[k])
-        offsets = np.zeros(len(paths) + 1, dtype=np.int64)
-        np.cumsum([len(p) for p in paths], out=offsets[1:])
-        data = Dataset(occupancy, None, np.array(keys, dtype=np.int64),
-                       np.zeros((len(keys), 3)), np.concatenate(paths), offsets,
-                       np.array(scene_of, dtype=np.int64), None,
-                       {'kind': 'fully_observable', 'stream': True, 'seed': 0})
-        return data, keys
+            self._new_scenes = sorted(self.scenes)
+            self._new_demos = [(k, d) for k in self._new_scenes for d in self.demos[k]]
+            self._dropped = []
+
+
+class TrainerDied(RuntimeError):
+    """The training process ended without answering."""
 
 
 class LearnerNode(Node):
-    """Deep-LEARCH in a worker thread; learned cost maps and diagnostics out."""
+    """Deep-LEARCH in a training process; learned cost maps and diagnostics out."""
 
     def __init__(self, **kwargs):
         super().__init__('learner', **kwargs)
@@ -201,6 +201,8 @@ class LearnerNode(Node):
             description='scenes with demonstrations needed before training starts', **ro))
         self.declare_parameter('max_scenes', 2000, ParameterDescriptor(
             description='scenes kept (the oldest dropped, counted)', **ro))
+        self.declare_parameter('max_demos_per_scene', 200, ParameterDescriptor(
+            description='demonstrations kept per scene (more are dropped, counted)', **ro))
         self.declare_parameter('max_pending', 5000, ParameterDescriptor(
             description='demonstrations held while their scene is unknown', **ro))
         self.declare_parameter('pending_timeout', 10.0, ParameterDescriptor(
@@ -209,36 +211,57 @@ class LearnerNode(Node):
             description='cost of grid value 99 (the shared linear cost mapping)', **ro))
         self.declare_parameter('checkpoint', '', ParameterDescriptor(
             description='checkpoint file: resumed from on start, written on ~/save and '
-                        'shutdown (empty: none)', **ro))
+                        'shutdown; its .journal keeps all input (empty: neither)', **ro))
         self.declare_parameter('device', 'cpu', ParameterDescriptor(
-            description='torch device: cpu, cuda or auto', **ro))
+            description='torch device of the training process: cpu, cuda or auto', **ro))
+        self.declare_parameter('train_threads', 0, ParameterDescriptor(
+            description='torch threads of the training process (0: torch default)', **ro))
         values = {f.name: self.get_parameter(f.name).value for f in fields(TrainConfig)}
         self.config = TrainConfig.from_dict(values)       # ValueError: refuse to start
-        self.buffer = SceneBuffer(self.get_parameter('max_scenes').value,
-                                  self.get_parameter('max_pending').value,
-                                  self.get_parameter('pending_timeout').value)
-        self.trainer = None
+        self._check_limits()
+        self.checkpoint = self.get_parameter('checkpoint').value
         self.iteration = 0
         self.last_row = {}
+        self.trainer_counts = {'demonstrations': 0, 'dropped_bad': 0}
+        self.trainer_restarts = 0
         self.state = 'waiting for scenes'
-        self._trainer_lock = threading.Lock()
+        self.iteration_end = None       # monotonic time the last iteration ended
         self._inference_lock = threading.Lock()
         self._inference_net = None
+        self._rpc_lock = threading.Lock()
         self._stop = threading.Event()
-        self._resume_state = None
         self._size = None
-        self.iteration_end = None       # monotonic time the last iteration ended
+        self._process = self._conn = None
+        torch.set_num_threads(1)        # inference only here: leave the cores to training
+        self.buffer = SceneBuffer(self.get_parameter('max_scenes').value,
+                                  self.get_parameter('max_demos_per_scene').value,
+                                  self.get_parameter('max_pending').value,
+                                  self.get_parameter('pending_timeout').value)
         self._cost_pub = self.create_publisher(OccupancyGrid, 'learned_costmap', LATCHED)
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        if self.checkpoint:
+            self._resume()
         self.create_subscription(OccupancyGrid, 'occupancy', self._on_occupancy,
                                  EVERY_SCENE)
         self.create_subscription(Path, 'demonstrations', self._on_demo, DEMONSTRATIONS,
                                  raw=True)
         self.create_service(Trigger, '~/save', self._on_save)
         self.create_timer(1.0, self._tick)
-        self._load_checkpoint()
+        self._start_trainer()
         self._worker = threading.Thread(target=self._train_loop, daemon=True)
         self._worker.start()
+
+    def _check_limits(self):
+        for name, low in (('min_scenes', 1), ('max_scenes', 1), ('max_demos_per_scene', 1),
+                          ('max_pending', 0), ('train_threads', 0)):
+            if self.get_parameter(name).value < low:
+                raise ValueError(f'{name} must be >= {low}')
+        if not self.get_parameter('pending_timeout').value > 0:
+            raise ValueError('pending_timeout must be positive')
+        if not self.get_parameter('cost_max').value > 0:
+            raise ValueError('cost_max must be positive')
+        if self.get_parameter('device').value not in ('cpu', 'cuda', 'auto'):
+            raise ValueError('device must be cpu, cuda or auto')
 
     # ---------------------------------------------------------- callbacks
     def _on_occupancy(self, msg: OccupancyGrid):
@@ -255,7 +278,8 @@ class LearnerNode(Node):
             return
         self._size = values.shape[0]
         key = stamp_key(msg.info.map_load_time)
-        self.buffer.add_scene(key, values, msg.info, msg.header.frame_id)
+        self.buffer.add_scene(key, values, msg.info, msg.header.frame_id,
+                              serialize_message(msg))
         self._publish_learned_cost(key)
 
     def _on_demo(self, data: bytes):
@@ -265,43 +289,59 @@ class LearnerNode(Node):
         self.buffer.expire(time.monotonic())
         self._publish_diagnostics()
 
-    def _on_save(self, request, response):
-        path = self.save()
+    async def _on_save(self, request, response):
+        # The save waits for the iteration in progress: await it in a thread of its
+        # own, so the (single-threaded) executor keeps taking demonstrations meanwhile.
+        done = Future(executor=self.executor)
+        threading.Thread(target=lambda: done.set_result(self.save()), daemon=True).start()
+        path = await done
         response.success = path is not None
         response.message = (f'saved {path}' if path else
                             'nothing to save (no checkpoint path or no training yet)')
         return response
 
-    # ----------------------------------------------------------- training
+    # --------------------------------------------------- training process
+    def _start_trainer(self):
+        ctx = multiprocessing.get_context('spawn')     # never fork a process with DDS threads
+        self._conn, child = ctx.Pipe()
+        self._process = ctx.Process(
+            target=trainer_main, name='deep_learch_trainer', daemon=True,
+            args=(child, asdict(self.config), self.get_parameter('device').value,
+                  self.checkpoint, self.get_parameter('train_threads').value))
+        self._process.start()
+        child.close()
+
+    def _request(self, request):
+        """Send one request to the training process and wait for its answer."""
+        with self._rpc_lock:
+            try:
+                self._conn.send(request)
+                while not self._conn.poll(0.2):
+                    if not self._process.is_alive():
+                        raise TrainerDied(f'exit code {self._process.exitcode}')
+                return self._conn.recv()
+            except (EOFError, OSError) as exc:
+                raise TrainerDied(str(exc))
+
     def _train_loop(self):
         min_scenes = self.get_parameter('min_scenes').value
         while not self._stop.is_set():
-            data, keys = self.buffer.snapshot()
-            if data is None or data.n_scenes < min_scenes:
-                self.state = 'waiting for scenes'
+            scenes, demos, dropped = self.buffer.take_new()
+            try:
+                answer = self._request(('step', scenes, demos, dropped, min_scenes))
+            except TrainerDied as exc:
+                self._restart_trainer(exc)
+                continue
+            self.trainer_counts = answer['counts']
+            if answer['kind'] != 'row':
+                self.state = answer['reason']
                 self._stop.wait(0.5)           # waits, does not spin a core
                 continue
-            split = stable_split(keys, self.config.validation_fraction)
-            try:
-                with self._trainer_lock:
-                    if self.trainer is None:
-                        self.trainer = LearchTrainer(data, self.config, self.get_parameter(
-                            'device').value, split=split)
-                        if self._resume_state is not None:
-                            self.trainer.load_state(self._resume_state)
-                            self._resume_state = None
-                    else:
-                        self.trainer.set_data(data, split)
-                    self.state = 'training'
-                    row = self.trainer.step()
-                    net = copy.deepcopy(self.trainer.net).eval()
-                with self._inference_lock:
-                    self._inference_net = net
-            except (ValueError, CheckpointError) as exc:
-                self.state = f'waiting: {exc}'
-                self.get_logger().warning(f'cannot train yet: {exc}', throttle_duration_sec=10)
-                self._stop.wait(1.0)
-                continue
+            if answer['note']:
+                self.get_logger().info(answer['note'])
+            self._use_weights(answer['weights'])
+            row = answer['row']
+            self.state = 'training'
             self.iteration = row['iteration']
             self.last_row = row
             self.iteration_end = time.monotonic()
@@ -309,7 +349,23 @@ class LearnerNode(Node):
             self._publish_diagnostics()
             self.get_logger().info(
                 f'iteration {row["iteration"]}: val_loss {row["val_loss"]:.4f} on '
-                f'{data.n_scenes} scenes, {data.n_demos} demonstrations')
+                f'{row["n_scenes"]} scenes, {row["n_demos"]} demonstrations')
+
+    def _restart_trainer(self, exc):
+        self.trainer_restarts += 1
+        self.state = f'training process died ({exc}); starting it again'
+        self.get_logger().error(self.state)
+        if self._stop.wait(min(30.0, 2.0 ** self.trainer_restarts)):
+            return
+        self._start_trainer()
+        self.buffer.resend_all()
+
+    def _use_weights(self, weights):
+        state = {'config': asdict(self.config),
+                 'model_state': {k: torch.from_numpy(v) for k, v in weights.items()}}
+        net, _ = network_from_checkpoint(state, self._size)
+        with self._inference_lock:
+            self._inference_net = net
 
     def _publish_learned_cost(self, key):
         with self.buffer.lock:
@@ -332,9 +388,14 @@ class LearnerNode(Node):
         status.hardware_id = self.get_fully_qualified_name()
         status.level = DiagnosticStatus.OK if self.state == 'training' else DiagnosticStatus.WARN
         status.message = self.state
+        counts = dict(self.buffer.counts)
+        counts['dropped_bad'] += self.trainer_counts['dropped_bad']
         values = {'iteration': self.iteration,
                   'val_loss': self.last_row.get('val_loss', float('nan')),
-                  'pending': len(self.buffer.pending), **self.buffer.counts}
+                  'iteration_finished_unix': self.last_row.get('finished_unix', 0.0),
+                  'pending': len(self.buffer.pending),
+                  'demonstrations': self.trainer_counts['demonstrations'],
+                  'trainer_restarts': self.trainer_restarts, **counts}
         status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
         msg = DiagnosticArray()
         msg.header.stamp = self.get_clock().now().to_msg()
@@ -342,89 +403,93 @@ class LearnerNode(Node):
         self._diag_pub.publish(msg)
 
     # -------------------------------------------------------- checkpoints
-    def _buffer_path(self, path):
-        return os.path.splitext(path)[0] + '_buffer.npz'
+    def journal_path(self):
+        """Return the journal's path: the checkpoint's, with the suffix ``.journal``."""
+        return os.path.splitext(self.checkpoint)[0] + '.journal'
 
     def save(self):
-        """Write the checkpoint and the received data; returns the path or None."""
-        path = self.get_parameter('checkpoint').value
-        if not path or self.trainer is None:
+        """Write the checkpoint (after the iteration in progress); returns the path or None."""
+        if not self.checkpoint or self._process is None:
             return None
-        with self._trainer_lock:
-            state = self.trainer.state()
-            state['config'] = asdict(self.config)
-            save_checkpoint(state, path)
-        data, keys = self.buffer.snapshot()
-        if data is not None:
-            tmp = self._buffer_path(path) + '.tmp.npz'
-            infos = [self.buffer.scenes[k]['info'] for k in keys]
-            np.savez(tmp, occupancy=data.occupancy, keys=np.array(keys, dtype=np.int64),
-                     geometry=np.array([(i.resolution, i.origin.position.x,
-                                         i.origin.position.y) for i in infos]),
-                     demo_points=data.demo_points, demo_offsets=data.demo_offsets,
-                     demo_scene=data.demo_scene)
-            os.replace(tmp, self._buffer_path(path))
-        self.get_logger().info(f'checkpoint written to {path} (iteration {self.iteration})')
-        return path
-
-    def _load_checkpoint(self):
-        path = self.get_parameter('checkpoint').value
-        if not path or not os.path.exists(path):
-            return
         try:
-            self._resume_state = load_checkpoint(path)
-        except CheckpointError as exc:
-            self.get_logger().error(f'not resuming: {exc}')
-            return
-        self.iteration = int(self._resume_state['iteration'])
-        buffer_path = self._buffer_path(path)
-        if os.path.exists(buffer_path):
-            self._restore_buffer(buffer_path)
-        self.get_logger().info(f'resuming from {path} at iteration {self.iteration}')
+            answer = self._request(('save', self.checkpoint))
+        except TrainerDied as exc:
+            self.get_logger().error(f'checkpoint not written: training process died ({exc})')
+            return None
+        if answer['kind'] != 'saved':
+            return None
+        self.get_logger().info(f'checkpoint written to {self.checkpoint} '
+                               f'(iteration {answer["iteration"]})')
+        return self.checkpoint
 
-    def _restore_buffer(self, path):
-        from nav_msgs.msg import MapMetaData
-        from rclpy.time import Time
-        with np.load(path, allow_pickle=False) as saved:
-            occupancy, keys, geometry = saved['occupancy'], saved['keys'], saved['geometry']
-            points, offsets, scene_of = (saved['demo_points'], saved['demo_offsets'],
-                                         saved['demo_scene'])
-        for row, key in enumerate(keys):
-            info = MapMetaData()
-            info.resolution = float(geometry[row, 0])
-            info.origin.position.x = float(geometry[row, 1])
-            info.origin.position.y = float(geometry[row, 2])
-            info.origin.orientation.w = 1.0
-            info.height, info.width = occupancy.shape[1:]
-            info.map_load_time = Time(nanoseconds=int(key)).to_msg()
-            self._size = occupancy.shape[1]
-            self.buffer.add_scene(int(key), occupancy[row], info, 'map')
+    def _resume(self):
+        """Report the checkpoint, replay the journal, then keep appending to it."""
+        if os.path.exists(self.checkpoint):
+            try:
+                iteration = int(load_checkpoint(self.checkpoint)['iteration'])
+                self.iteration = iteration
+                self.get_logger().info(f'resuming from {self.checkpoint} at iteration '
+                                       f'{iteration}')
+            except CheckpointError as exc:
+                self.get_logger().error(f'not resuming from the checkpoint: {exc}')
+        path = self.journal_path()
+        if os.path.exists(path):
+            try:
+                records, torn = read_journal(path)
+            except (JournalError, OSError) as exc:
+                aside = path + '.refused'
+                os.replace(path, aside)
+                self.get_logger().error(f'{exc}; moved to {aside}, starting a new journal')
+                records, torn = [], 0
+            for kind, payload in records:
+                if kind == SCENE:
+                    self._on_occupancy(deserialize_message(payload, OccupancyGrid))
+                else:
+                    self.buffer.add_demo(payload, time.monotonic())
+            self.get_logger().info(
+                f'journal {path}: {self.buffer.counts["scenes"]} scenes, '
+                f'{self.buffer.counts["received"]} demonstrations back'
+                + (' (a torn last record left out)' if torn else ''))
+        # Start the file afresh with what is kept (the replay must not append to it).
+        self.buffer.journal = Journal(path)
         with self.buffer.lock:
-            for d in range(len(offsets) - 1):
-                key = int(keys[scene_of[d]])
-                self.buffer.demos[key].append(points[offsets[d]:offsets[d + 1]])
-                self.buffer.counts['demonstrations'] += 1
+            records = [(SCENE, s['raw']) for s in self.buffer.scenes.values()]
+            records += [(DEMO, d) for k in self.buffer.scenes for d in self.buffer.demos[k]]
+            records += [(DEMO, d) for _, _, d in self.buffer.pending]
+        self.buffer.journal.rewrite(records)
 
     def stop_training(self):
-        """Stop the worker thread after its iteration in progress."""
+        """Stop the loop after the iteration in progress; the training process stays."""
         self._stop.set()
         if self._worker.is_alive():
-            self._worker.join(timeout=120)
+            self._worker.join(timeout=300)
 
     def shutdown(self):
-        """Stop the worker after its iteration, then checkpoint."""
+        """Stop training after its iteration, checkpoint, end the training process."""
         self.stop_training()
         self.save()
+        if self._process is not None and self._process.is_alive():
+            try:
+                self._request(('stop',))
+            except TrainerDied:
+                pass
+            self._process.join(timeout=10)
+            if self._process.is_alive():
+                self._process.kill()
+        if self.buffer.journal is not None:
+            self.buffer.journal.close()
+        self._process = None
 
     def destroy_node(self):
         """Stop training first: the worker must not publish through destroyed handles."""
-        self.stop_training()
+        if self._process is not None:
+            self.shutdown()
         return super().destroy_node()
 
 
 def main(args=None):
     """Run the node until Ctrl-C or SIGTERM."""
-    run_node(LearnerNode, args, threads=2, before_destroy=LearnerNode.shutdown)
+    run_node(LearnerNode, args, before_destroy=LearnerNode.shutdown)
 
 
 if __name__ == '__main__':

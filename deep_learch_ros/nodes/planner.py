@@ -121,13 +121,14 @@ class PlannerNode(Node):
         response.plan = make_path(grid_to_metres(msg.info, result.path), frame,
                                   msg.info.map_load_time)
         self.counts['answered'] += 1
-        self._plan_pub.publish(response.plan)
+        if self._plan_pub.get_subscription_count() > 0:   # serializing it costs ~0.5 ms
+            self._plan_pub.publish(response.plan)
         return response
 
 
 def main(args=None):
     """Run the node until Ctrl-C or SIGTERM."""
-    run_node(PlannerNode, args, threads=2)
+    run_node(PlannerNode, args)
 
 
 if __name__ == '__main__':
