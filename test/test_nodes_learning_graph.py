@@ -269,4 +269,3 @@ def test_learner_killed_mid_iteration_comes_back_with_all_its_input(tmp_path):
         graph.close()
         log.close()
     assert b'resuming from' in (tmp_path / 'learner.log').read_bytes()
-
