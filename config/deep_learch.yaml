@@ -60,9 +60,12 @@ learner:
     seed: 0
     reset_each_iteration: false
     min_scenes: 8
-    max_scenes: 2000
-    max_pending: 5000
+    max_scenes: 2000               # memory cap: the oldest scenes go first (counted)
+    max_demos_per_scene: 200
+    max_pending: 5000              # demonstrations waiting for their scene
     pending_timeout: 10.0
     cost_max: 10.0
-    checkpoint: ""                 # e.g. learner.pt: resume on start, save on ~/save and exit
-    device: cpu
+    checkpoint: ""                 # e.g. learner.pt: written every iteration, resumed from on
+                                   # start; learner.journal beside it keeps all input
+    device: cpu                    # of the training process
+    train_threads: 0               # torch threads of the training process (0: default)
