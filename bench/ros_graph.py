@@ -34,6 +34,7 @@ from common import default_out, write_report  # noqa: E402
 
 from deep_learch_ros.nodes.conversions import (cost_to_values, make_grid,  # noqa: E402
                                                metres_to_grid, values_to_cost)
+from deep_learch_ros.nodes.diagnostics import learner_status  # noqa: E402
 from deep_learch_ros.nodes.qos import DEMONSTRATIONS, LATCHED  # noqa: E402
 from deep_learch_ros.planning import plan  # noqa: E402
 from deep_learch_ros.worlds import generate_dataset  # noqa: E402
@@ -133,10 +134,9 @@ class Diagnostics:
         node.create_subscription(DiagnosticArray, '/diagnostics', self._on, 10)
 
     def _on(self, msg):
-        for status in msg.status:
-            if status.name.endswith('learner'):
-                self.values = {kv.key: float(kv.value) for kv in status.values}
-                self.values['training'] = status.message == 'training'
+        values = learner_status(msg)
+        if values is not None:
+            self.values = dict(values, training=values['state'] == 'training')
 
     def get(self, key, default=0.0):
         return self.values.get(key, default)

@@ -9,6 +9,7 @@ import sys
 from deep_learch_ros.learning.checkpoint import load_checkpoint
 from deep_learch_ros.nodes.conversions import make_grid, make_path
 from deep_learch_ros.nodes.demonstrator import Demonstrator
+from deep_learch_ros.nodes.diagnostics import learner_status
 from deep_learch_ros.nodes.learner import LearnerNode
 from deep_learch_ros.nodes.planner import PlannerNode
 from deep_learch_ros.nodes.qos import DEMONSTRATIONS, LATCHED
@@ -215,9 +216,7 @@ class _LearnerDiagnostics:
         node.create_subscription(DiagnosticArray, '/diagnostics', self._on, 10)
 
     def _on(self, msg):
-        for status in msg.status:
-            if status.name.endswith('learner'):
-                self.values = {kv.key: float(kv.value) for kv in status.values}
+        self.values = learner_status(msg) or self.values
 
     def __getitem__(self, key):
         return self.values.get(key, -1)

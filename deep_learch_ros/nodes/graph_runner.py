@@ -29,6 +29,7 @@ from rclpy.node import Node
 from std_srvs.srv import Trigger
 
 from .conversions import grid_values, path_points, stamp_key, values_to_cost
+from .diagnostics import learner_status
 from .qos import DEMONSTRATIONS, LATCHED
 
 NODES = [('world_publisher', []), ('planner', ['-r', '__ns:=/expert']), ('demonstrator', []),
@@ -69,10 +70,7 @@ class Watcher(Node):
         self.demos.setdefault(stamp_key(msg.header.stamp), []).append(msg)
 
     def _diag(self, msg):
-        for status in msg.status:
-            if status.name == 'deep_learch_ros: learner':
-                self.diagnostics = {kv.key: kv.value for kv in status.values}
-                self.diagnostics['state'] = status.message
+        self.diagnostics = learner_status(msg) or self.diagnostics
 
 
 def spin_until(node, predicate, timeout):
@@ -192,11 +190,13 @@ def main(argv=None):
         t0 = time.monotonic()
         done = spin_until(watcher, lambda: int(watcher.diagnostics.get('iteration', 0))
                           >= args.iterations, args.timeout)
-        print(f'learner: {watcher.diagnostics.get("iteration", 0)} iterations in '
+        print(f'learner: {watcher.diagnostics.get("iteration", 0):.0f} iterations in '
               f'{time.monotonic() - t0:.0f} s' + ('' if done else ' (timed out)'))
         metrics = report(watcher, args.out, 60.0)
         for key, value in metrics.items():
-            print(f'{key:>24}  {value}')
+            # Counts come back from /diagnostics as floats: print them as integers.
+            shown = int(value) if isinstance(value, float) and value.is_integer() else value
+            print(f'{key:>24}  {shown}')
         code = 0 if done else 1
     except AssertionError as exc:
         print(f'deep-learch-graph: error: {exc}', file=sys.stderr)

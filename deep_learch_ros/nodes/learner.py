@@ -44,6 +44,7 @@ from std_srvs.srv import Trigger
 import torch
 
 from .conversions import cost_to_values, grid_values, GridMessageError, make_grid, stamp_key
+from .diagnostics import LEARNER_STATUS
 from .journal import DEMO, Journal, JournalError, read_journal, SCENE
 from .qos import DEMONSTRATIONS, EVERY_SCENE, LATCHED
 from .spin import run_node
@@ -384,7 +385,7 @@ class LearnerNode(Node):
 
     def _publish_diagnostics(self):
         status = DiagnosticStatus()
-        status.name = 'deep_learch_ros: learner'
+        status.name = LEARNER_STATUS
         status.hardware_id = self.get_fully_qualified_name()
         status.level = DiagnosticStatus.OK if self.state == 'training' else DiagnosticStatus.WARN
         status.message = self.state
