@@ -135,11 +135,18 @@ def test_learner_trains_publishes_and_pairs_strictly_by_stamp(graph, tmp_path):
     assert load_checkpoint(str(checkpoint))['iteration'] >= 2
 
 
-def test_learner_refuses_bad_settings():
+@pytest.mark.parametrize('name, value, reason', [
+    ('eta', 0.0, 'eta must be positive'),
+    ('max_scenes', 0, 'max_scenes must be >= 1'),
+    ('max_demos_per_scene', -3, 'max_demos_per_scene must be >= 1'),
+    ('pending_timeout', 0.0, 'pending_timeout must be positive'),
+    ('device', 'tpu', 'device must be cpu, cuda or auto'),
+])
+def test_learner_refuses_bad_settings(name, value, reason):
     graph = RosGraph()
     try:
-        with pytest.raises(ValueError, match='eta must be positive'):
-            LearnerNode(context=graph.context, parameter_overrides=[Parameter('eta', value=0.0)])
+        with pytest.raises(ValueError, match=reason):
+            LearnerNode(context=graph.context, parameter_overrides=[Parameter(name, value=value)])
     finally:
         graph.close()
 
@@ -268,3 +275,21 @@ def test_learner_killed_mid_iteration_comes_back_with_all_its_input(tmp_path):
         graph.close()
         log.close()
     assert b'resuming from' in (tmp_path / 'learner.log').read_bytes()
+
+
+def test_learner_keeps_a_corrupt_journal_and_checkpoint_aside(tmp_path):
+    graph = RosGraph()
+    checkpoint = tmp_path / 'learner.pt'
+    checkpoint.write_bytes(b'not a checkpoint at all')
+    journal = tmp_path / 'learner.journal'
+    journal.write_bytes(b'garbage that is no journal')
+    try:
+        learner = graph.add(LearnerNode(context=graph.context, parameter_overrides=LEARNER + [
+            Parameter('checkpoint', value=str(checkpoint))]))
+        assert learner.iteration == 0                        # not resumed from garbage
+        assert (tmp_path / 'learner.journal.refused').read_bytes() == \
+            b'garbage that is no journal'                    # kept, not overwritten
+        assert journal.read_bytes().startswith(b'DLJRNL01')  # a new, empty journal
+        assert learner.buffer.counts['scenes'] == 0
+    finally:
+        graph.close()
