@@ -293,3 +293,27 @@ def test_learner_keeps_a_corrupt_journal_and_checkpoint_aside(tmp_path):
         assert learner.buffer.counts['scenes'] == 0
     finally:
         graph.close()
+
+
+def test_demonstrator_waits_out_a_planner_restart_and_skips_no_scene(graph):
+    _world(graph)
+    demonstrator = graph.add(Demonstrator(context=graph.context, parameter_overrides=[
+        Parameter('demos_per_scene', value=4)]))
+    probe = graph.add(Node('probe', context=graph.context))
+    trigger = probe.create_client(Trigger, '/world_publisher/next')
+    expert = _expert(graph)
+    graph.call(trigger, Trigger.Request())
+    assert graph.spin_until(lambda: demonstrator.counts['published'] == 4, 30)
+    # The expert goes away; two scenes come while it is down, then a new one starts.
+    graph.executor.remove_node(expert)
+    graph.nodes.remove(expert)
+    expert.destroy_node()
+    for _ in range(2):
+        graph.call(trigger, Trigger.Request())
+    assert graph.spin_until(lambda: demonstrator.counts['scenes'] == 3, 10)
+    graph.spin_until(lambda: False, 2.0)
+    assert demonstrator.counts['published'] == 4
+    _expert(graph)                # it gets the scenes' maps it never saw (50-deep history)
+    assert graph.spin_until(lambda: demonstrator.counts['published'] == 12, 60), \
+        demonstrator.counts
+    assert demonstrator.counts['given_up'] == 0

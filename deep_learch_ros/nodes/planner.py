@@ -22,7 +22,7 @@ from rclpy.node import Node
 
 from .conversions import (grid_to_metres, grid_values, GridMessageError, make_path,
                           metres_to_grid, stamp_key, values_to_cost)
-from .qos import LATCHED
+from .qos import EVERY_SCENE
 from .spin import run_node
 from ..planning import plan, PlanningError
 
@@ -47,7 +47,9 @@ class PlannerNode(Node):
         self.counts = {'maps': 0, 'bad_maps': 0, 'requests': 0, 'answered': 0, 'refused': 0}
         group = ReentrantCallbackGroup()
         topic = self.get_parameter('cost_topic').value
-        self.create_subscription(OccupancyGrid, topic, self._on_map, LATCHED,
+        # A 50-deep transient_local reader: a planner (re)started late gets the writer's
+        # recent maps, not only the newest, so stamped requests for them still plan.
+        self.create_subscription(OccupancyGrid, topic, self._on_map, EVERY_SCENE,
                                  callback_group=group)
         self._plan_pub = self.create_publisher(Path, 'plan', 10)
         self.create_service(GetPlan, 'get_plan', self._on_get_plan, callback_group=group)

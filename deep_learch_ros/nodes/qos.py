@@ -14,9 +14,11 @@ DEMONSTRATIONS = QoSProfile(depth=10000, history=HistoryPolicy.KEEP_LAST,
                             reliability=ReliabilityPolicy.RELIABLE,
                             durability=DurabilityPolicy.VOLATILE)
 
-#: For a node that must see every scene, not only the latest (demonstrator, learner): the
-#: same durability, but a reader queue of 50, so scenes that arrive while its callbacks are
-#: busy are not overwritten.
+#: Scenes: the world publisher writes ``occupancy`` and ``true_cost`` with a 50-deep
+#: transient_local history, and the nodes that must see every scene (demonstrator,
+#: learner, planner) read with a 50-deep queue: scenes that arrive while their callbacks
+#: are busy are not overwritten, and one that starts (or restarts) late still gets the
+#: last 50. A depth-1 reader (RViz, nav2) gets the latest, as from a latched map.
 EVERY_SCENE = QoSProfile(depth=50, history=HistoryPolicy.KEEP_LAST,
                          reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)

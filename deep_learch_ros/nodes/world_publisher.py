@@ -17,7 +17,7 @@ from rclpy.time import Time
 from std_srvs.srv import Trigger
 
 from .conversions import cost_to_values, make_grid
-from .qos import LATCHED
+from .qos import EVERY_SCENE
 from .spin import run_node
 from ..worlds import DatasetError, KINDS, load_dataset, make_scene
 from ..worlds.generate import params_with, scene_streams
@@ -70,8 +70,8 @@ class WorldPublisher(Node):
         self._params = params_with(self.get_parameter('size').value)
         self.scene_index = 0
         self._last_stamp = 0
-        self._occupancy_pub = self.create_publisher(OccupancyGrid, 'occupancy', LATCHED)
-        self._cost_pub = self.create_publisher(OccupancyGrid, 'true_cost', LATCHED)
+        self._occupancy_pub = self.create_publisher(OccupancyGrid, 'occupancy', EVERY_SCENE)
+        self._cost_pub = self.create_publisher(OccupancyGrid, 'true_cost', EVERY_SCENE)
         self.create_service(Trigger, '~/next', self._on_next)
         self._timer = None
         self._set_rate(self.get_parameter('rate').value)
