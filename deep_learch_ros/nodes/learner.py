@@ -48,7 +48,7 @@ from .diagnostics import LEARNER_STATUS
 from .journal import DEMO, Journal, JournalError, read_journal, SCENE
 from .qos import DEMONSTRATIONS, EVERY_SCENE, LATCHED
 from .spin import run_node
-from .training_process import SceneRecord, stable_split, trainer_main  # noqa: F401
+from .training_process import SceneRecord, trainer_main
 from ..learning.checkpoint import CheckpointError, load_checkpoint
 from ..learning.trainer import network_from_checkpoint, predict_costs, TrainConfig
 
@@ -150,10 +150,13 @@ class SceneBuffer:
         self.journal.append(kind, data)
         # Compact once the file holds mostly what was dropped since.
         if self.journal.size > 2 * self._live_bytes + (1 << 20):
-            records = [(SCENE, s['raw']) for s in self.scenes.values()]
-            records += [(DEMO, d) for k in self.scenes for d in self.demos[k]]
-            records += [(DEMO, d) for _, _, d in self.pending]
-            self.journal.rewrite(records)
+            self.journal.rewrite(self.live_records())
+
+    def live_records(self):
+        """Return the journal records of what is kept (caller holds the lock)."""
+        records = [(SCENE, s['raw']) for s in self.scenes.values()]
+        records += [(DEMO, d) for k in self.scenes for d in self.demos[k]]
+        return records + [(DEMO, d) for _, _, d in self.pending]
 
     def expire(self, now: float):
         """Drop the demonstrations that waited too long for their scene."""
@@ -454,10 +457,7 @@ class LearnerNode(Node):
         # Start the file afresh with what is kept (the replay must not append to it).
         self.buffer.journal = Journal(path)
         with self.buffer.lock:
-            records = [(SCENE, s['raw']) for s in self.buffer.scenes.values()]
-            records += [(DEMO, d) for k in self.buffer.scenes for d in self.buffer.demos[k]]
-            records += [(DEMO, d) for _, _, d in self.buffer.pending]
-        self.buffer.journal.rewrite(records)
+            self.buffer.journal.rewrite(self.buffer.live_records())
 
     def stop_training(self):
         """Stop the loop after the iteration in progress; the training process stays."""

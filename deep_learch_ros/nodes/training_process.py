@@ -56,14 +56,14 @@ def decode_demonstration(data: bytes, scene: SceneRecord):
     """
     from nav_msgs.msg import Path
     from rclpy.serialization import deserialize_message
+    from .conversions import path_points
     try:
         msg = deserialize_message(data, Path)
     except Exception:             # whatever the bytes: refused, counted by the caller
         return None
     if msg.header.frame_id not in ('', scene.frame_id) or len(msg.poses) < 2:
         return None
-    xy = np.array([(p.pose.position.x, p.pose.position.y) for p in msg.poses])
-    grid = (xy - np.asarray(scene.origin, dtype=np.float64)) / scene.resolution
+    grid = (path_points(msg) - np.asarray(scene.origin, dtype=np.float64)) / scene.resolution
     h, w = scene.values.shape
     if not np.isfinite(grid).all() or (grid < 0).any() or (grid[:, 0] > w).any() \
             or (grid[:, 1] > h).any():
