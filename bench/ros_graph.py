@@ -36,6 +36,7 @@ from deep_learch_ros.nodes.conversions import (cost_to_values, make_grid,  # noq
                                                metres_to_grid, values_to_cost)
 from deep_learch_ros.nodes.diagnostics import learner_status  # noqa: E402
 from deep_learch_ros.nodes.qos import DEMONSTRATIONS, LATCHED  # noqa: E402
+from deep_learch_ros.nodes.spin import wait_for_future  # noqa: E402
 from deep_learch_ros.planning import plan  # noqa: E402
 from deep_learch_ros.worlds import generate_dataset  # noqa: E402
 from deep_learch_ros.worlds.generate import params_with  # noqa: E402
@@ -104,7 +105,7 @@ def get_plan_round_trips(n_requests: int, log) -> dict:
             req.goal = _pose(*rng.uniform(0, 12.8, 2))
             t0 = time.perf_counter()
             future = client.call_async(req)
-            executor.spin_until_future_complete(future, timeout_sec=30)
+            wait_for_future(executor, future, 30)
             dt = time.perf_counter() - t0
             if future.result() is None or len(future.result().plan.poses) < 2:
                 continue                  # the planner has not got the map yet

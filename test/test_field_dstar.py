@@ -272,3 +272,38 @@ def corner_distances_upper_bound(cost, start, goal):
             best = min(best, path_cost(cost, [start, (cx, cy)]) + dist[int(cy), int(cx)]
                        + path_cost(cost, [(gx, gy), goal]))
     return best
+
+
+@pytest.mark.parametrize('stop_margin', [0.0, 0.5, 5.0])
+def test_a_search_stopped_early_gives_the_full_search_path(stop_margin):
+    """
+    The single-plan search stops beyond the start's value: the path must be the full one.
+
+    Compared with extraction on the values of a search run to the end, on random
+    maps with obstacles; a margin of 0 forces the check-and-finish branch often.
+    """
+    from deep_learch_ros.planning.field_dstar import (_extract, _plan_one, new_workspace,
+                                                      search_values)
+    from deep_learch_ros.planning.geometry import pad_cost
+    rng = np.random.default_rng(7)
+    compared = 0
+    for _ in range(25):
+        n = int(rng.integers(6, 40))
+        cost = rng.uniform(1, 9, (n, n))
+        cost[rng.random((n, n)) < rng.uniform(0, 0.35)] = np.inf
+        padded = pad_cost(cost)
+        for _ in range(12):
+            start, goal = rng.uniform(0, n, 2), rng.uniform(0, n, 2)
+            if rng.random() < 0.3:
+                start = np.floor(start)
+            out = np.empty((20000, 2))
+            k, value, _, status = _plan_one(padded, *start, *goal, out, new_workspace(n, n),
+                                            stop_margin)
+            full = np.empty((20000, 2))
+            k_full, value_full, status_full = _extract(padded, search_values(padded, *goal),
+                                                       *start, *goal, full)
+            assert status == status_full
+            assert value == value_full
+            np.testing.assert_array_equal(out[:k], full[:k_full])
+            compared += status == 0
+    assert compared > 100

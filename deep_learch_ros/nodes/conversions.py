@@ -116,17 +116,25 @@ def make_path(points_m: np.ndarray, frame_id: str, stamp: Time) -> Path:
     msg = Path()
     msg.header.frame_id = frame_id
     msg.header.stamp = stamp
-    for k, (x, y) in enumerate(points_m):
+    points_m = np.asarray(points_m, dtype=np.float64).reshape(-1, 2)
+    n = len(points_m)
+    # Each pose faces from the point before it to the point after it (its own at
+    # the ends); the yaw's half angle gives the quaternion about z.
+    ahead = points_m[np.minimum(np.arange(1, n + 1), n - 1)]
+    behind = points_m[np.maximum(np.arange(-1, n - 1), 0)]
+    half = 0.5 * np.arctan2(ahead[:, 1] - behind[:, 1], ahead[:, 0] - behind[:, 0])
+    poses = []
+    # Plain floats and one loop: rclpy's message setters dominate (0.4 ms for 70 poses).
+    for x, y, qz, qw in zip(points_m[:, 0].tolist(), points_m[:, 1].tolist(),
+                            np.sin(half).tolist(), np.cos(half).tolist()):
         pose = PoseStamped()
         pose.header = msg.header
-        pose.pose.position.x = float(x)
-        pose.pose.position.y = float(y)
-        nxt = points_m[min(k + 1, len(points_m) - 1)]
-        prv = points_m[max(k - 1, 0)]
-        yaw = math.atan2(nxt[1] - prv[1], nxt[0] - prv[0]) if len(points_m) > 1 else 0.0
-        pose.pose.orientation.z = math.sin(yaw / 2)
-        pose.pose.orientation.w = math.cos(yaw / 2)
-        msg.poses.append(pose)
+        pose.pose.position.x = x
+        pose.pose.position.y = y
+        pose.pose.orientation.z = qz
+        pose.pose.orientation.w = qw
+        poses.append(pose)
+    msg.poses = poses
     return msg
 
 

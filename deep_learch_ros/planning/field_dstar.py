@@ -55,6 +55,9 @@ _SNAP = 1e-9
 # Points within this many cells of the goal (each axis) may go straight to it:
 # the search seeds those nodes with that segment's exact cost.
 SEED_RADIUS = 4
+# A single plan's search stops this many times the largest cell cost beyond the
+# start's value (see _plan_one; the result does not depend on it, the time does).
+STOP_MARGIN = 5.0
 
 # Status codes of the compiled planner.
 OK = 0
@@ -234,11 +237,17 @@ def search_into(padded, gx, gy, work):
     Returns the flat values [(H + 3) * (W + 3)], a view of ``work`` that the
     next search overwrites.
     """
+    size = _search_begin(padded, gx, gy, work)
+    _search_expand(padded, work, size, 0.0, 0.0, np.inf)
+    return work[1]
+
+
+@numba.njit(cache=True, nogil=True)
+def _search_begin(padded, gx, gy, work):
+    """Reset ``work`` and seed the nodes around the goal; returns the heap size."""
     h = padded.shape[0] - 2
     w = padded.shape[1] - 2
     nw = w + 3
-    cw = w + 2
-    pf = padded.ravel()
     key, value, closed, heap_keys, heap_items = work
     key[:] = np.inf
     value[:] = np.inf
@@ -249,6 +258,38 @@ def search_into(padded, gx, gy, work):
     for j in range(nw):
         closed[j] = True
         closed[(h + 2) * nw + j] = True
+    size = 0
+    # Seed the nodes around the goal with the straight segment's exact cost.
+    for i in range(max(int(math.ceil(gy - SEED_RADIUS)), 0), min(int(gy + SEED_RADIUS), h) + 1):
+        for j in range(max(int(math.ceil(gx - SEED_RADIUS)), 0),
+                       min(int(gx + SEED_RADIUS), w) + 1):
+            v = segment_cost(padded, float(j), float(i), gx, gy)
+            node = (i + 1) * nw + (j + 1)
+            if v < key[node]:
+                key[node] = v
+                size = _heap_push(heap_keys, heap_items, size, v, node)
+    return size
+
+
+@numba.njit(cache=True, nogil=True)
+def _search_expand(padded, work, size, sx, sy, margin):
+    """
+    Expand nodes in order of value; returns the heap size left (0: exhausted).
+
+    With a finite ``margin``, stop once the next value exceeds the first value
+    closed among the corners of the cells around the start (sx, sy) by more
+    than ``margin``: values closed so far are final (Dijkstra order), and the
+    heap is left as it is, so a later call with ``margin = inf`` finishes the
+    same search.
+    """
+    h = padded.shape[0] - 2
+    w = padded.shape[1] - 2
+    nw = w + 3
+    cw = w + 2
+    pf = padded.ravel()
+    key, value, closed, heap_keys, heap_items = work
+    limit = np.inf
+    r0, r1, c0, c1 = _touching_cells(sx, sy, h, w)
 
     # Flat offsets: node neighbours by direction, and per pair its nodes/cells.
     dir_off = np.empty(8, dtype=np.int64)
@@ -264,19 +305,9 @@ def search_into(padded, gx, gy, work):
         c_off[k] = _CELL_C[k, 0] * cw + _CELL_C[k, 1]
         b_off[k] = _CELL_B[k, 0] * cw + _CELL_B[k, 1]
 
-    size = 0
-
-    # Seed the nodes around the goal with the straight segment's exact cost.
-    for i in range(max(int(math.ceil(gy - SEED_RADIUS)), 0), min(int(gy + SEED_RADIUS), h) + 1):
-        for j in range(max(int(math.ceil(gx - SEED_RADIUS)), 0),
-                       min(int(gx + SEED_RADIUS), w) + 1):
-            v = segment_cost(padded, float(j), float(i), gx, gy)
-            node = (i + 1) * nw + (j + 1)
-            if v < key[node]:
-                key[node] = v
-                size = _heap_push(heap_keys, heap_items, size, v, node)
-
     while size > 0:
+        if heap_keys[0] > limit:
+            return size
         k_top, node, size = _heap_pop(heap_keys, heap_items, size)
         if closed[node] or k_top > key[node]:
             continue
@@ -284,6 +315,9 @@ def search_into(padded, gx, gy, work):
         value[node] = k_top
         ni = node // nw
         nj = node - ni * nw
+        if limit == np.inf and margin < np.inf and r0 <= ni - 1 <= r1 + 1 \
+                and c0 <= nj - 1 <= c1 + 1:
+            limit = k_top + margin
         for m in range(8):
             s = node - dir_off[m]
             if closed[s]:
@@ -308,7 +342,34 @@ def search_into(padded, gx, gy, work):
             if best < key[s]:
                 key[s] = best
                 size = _heap_push(heap_keys, heap_items, size, best, s)
-    return value
+    return 0
+
+
+@numba.njit(cache=True, nogil=True)
+def _reads_are_final(padded, closed, points):
+    """
+    Whether every node value path extraction may have read around ``points`` is final.
+
+    Extraction at a point reads the nodes of the cells it touches and, for its
+    lookahead, of the cells touching those cells' edges: all within two cells of
+    the point. A node is final if the search closed it, or if all four cells
+    around it are obstacles (its value is ``inf`` however long the search runs).
+    """
+    h = padded.shape[0] - 2
+    w = padded.shape[1] - 2
+    nw = w + 3
+    for p in range(points.shape[0]):
+        fx = int(math.floor(points[p, 0]))
+        fy = int(math.floor(points[p, 1]))
+        for i in range(max(fy - 2, 0), min(fy + 3, h) + 1):
+            for j in range(max(fx - 2, 0), min(fx + 3, w) + 1):
+                if closed[(i + 1) * nw + j + 1]:
+                    continue
+                if padded[i, j] == np.inf and padded[i, j + 1] == np.inf \
+                        and padded[i + 1, j] == np.inf and padded[i + 1, j + 1] == np.inf:
+                    continue
+                return False
+    return True
 
 
 # ---------------------------------------------------------- path extraction
@@ -618,12 +679,43 @@ def descend_path(padded, values, sx, sy, gx, gy, out):
 
 
 @numba.njit(cache=True, nogil=True)
-def _plan_one(padded, sx, sy, gx, gy, out, work):
-    """Search and extraction for one problem: (n_points, value, cost, status)."""
-    values = search_into(padded, gx, gy, work).reshape(padded.shape[0] + 1, padded.shape[1] + 1)
+def _largest_finite(padded):
+    """Return the largest finite cost of the map (0 if there is none)."""
+    top = 0.0
+    for v in padded.ravel():
+        if v < np.inf and v > top:
+            top = v
+    return top
+
+
+@numba.njit(cache=True, nogil=True)
+def _extract(padded, values, sx, sy, gx, gy, out):
+    """Path extraction with its fallback: (n_points, value, status)."""
     n, value, status = extract_path(padded, values, sx, sy, gx, gy, out)
     if status == EXTRACTION_FAILED:
         n, status = descend_path(padded, values, sx, sy, gx, gy, out)
+    return n, value, status
+
+
+@numba.njit(cache=True, nogil=True)
+def _plan_one(padded, sx, sy, gx, gy, out, work, stop_margin=STOP_MARGIN):
+    """
+    Search and extraction for one problem: (n_points, value, cost, status).
+
+    The search stops a margin beyond the start's value (``stop_margin`` times
+    the largest finite cost); the path is extracted from the values closed so
+    far. If extraction may have read a value the search had not finished, the
+    search runs to the end and the path is extracted again, so the result is
+    always the full search's.
+    """
+    size = _search_begin(padded, gx, gy, work)
+    margin = stop_margin * _largest_finite(padded)
+    size = _search_expand(padded, work, size, sx, sy, margin)
+    values = work[1].reshape(padded.shape[0] + 1, padded.shape[1] + 1)
+    n, value, status = _extract(padded, values, sx, sy, gx, gy, out)
+    if size > 0 and (status != OK or not _reads_are_final(padded, work[2], out[:n])):
+        _search_expand(padded, work, size, sx, sy, np.inf)
+        n, value, status = _extract(padded, values, sx, sy, gx, gy, out)
     cost = polyline_cost(padded, out[:n]) if status == OK else np.inf
     return n, value, cost, status
 
