@@ -40,7 +40,10 @@ demonstrator:
 
 learner:
   ros__parameters:
-    model: conv_deconv_linear      # conv_only | conv_deconv | conv_deconv_linear
+    # conv_only | conv_deconv | conv_deconv_linear. The online graph starts training on
+    # a few scenes: there the fully convolutional conv_only generalises (validation loss
+    # falls), the two encoder-decoders overfit (it rises) until ~100s of scenes.
+    model: conv_only
     width: 16
     inner_steps: 100               # K, CNN training steps per LEARCH iteration
     batch_scenes: 32

@@ -317,3 +317,40 @@ def test_demonstrator_waits_out_a_planner_restart_and_skips_no_scene(graph):
     assert graph.spin_until(lambda: demonstrator.counts['published'] == 12, 60), \
         demonstrator.counts
     assert demonstrator.counts['given_up'] == 0
+
+
+def test_whole_graph_learns_validation_loss_falls_over_iterations(tmp_path):
+    """
+    The five node processes of ``deep-learch-graph`` with the shipped config, scripted.
+
+    24 scenes on request, 10 demonstrations each through the expert planner, the
+    learner (config defaults; training waits for all 24 scenes) for 5 iterations: the
+    validation loss of the 5th is below the 1st's. Offline, the same settings on four
+    data set seeds fell by 0.07 to 0.12 over those iterations (0.63 -> 0.51 typical).
+    """
+    from deep_learch_ros.nodes.graph_runner import default_config, start_graph, stop_graph
+    from deep_learch_ros.nodes.graph_runner import Watcher
+    env = ros_env()
+    n_scenes = 24
+    procs = start_graph(default_config(), env, str(tmp_path), extra={
+        'world_publisher': ['-p', 'rate:=0.0', '-p', 'seed:=5'],
+        'demonstrator': ['-p', 'demos_per_scene:=10'],
+        'learner': ['-p', f'min_scenes:={n_scenes}']})
+    graph = RosGraph(domain_id=int(env['ROS_DOMAIN_ID']))
+    try:
+        watcher = graph.add(Watcher(context=graph.context))
+        assert graph.spin_until(lambda: watcher.diagnostics, 60), 'no learner diagnostics'
+        for _ in range(n_scenes):
+            graph.call(watcher.next_scene, Trigger.Request(), timeout=30)
+        assert graph.spin_until(lambda: max(watcher.val_loss, default=0) >= 5, 240), \
+            watcher.diagnostics
+        assert graph.spin_until(lambda: watcher.diagnostics.get('received') == 10 * n_scenes,
+                                10), watcher.diagnostics
+    finally:
+        graph.close()
+        codes = stop_graph(procs)
+    losses = watcher.val_loss
+    assert sorted(losses)[:5] == [1, 2, 3, 4, 5], losses
+    assert losses[5] < losses[1], losses
+    assert watcher.diagnostics['dropped_unknown_scene'] == 0
+    assert codes == [0] * 5, codes

@@ -14,14 +14,15 @@ and nothing is skipped without a count and a log line.
 
 from collections import deque, OrderedDict
 
+from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import OccupancyGrid, Path
 from nav_msgs.srv import GetPlan
 import numpy as np
-from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
-                                SetParametersResult)
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.node import Node
 
 from .conversions import (grid_to_metres, grid_values, GridMessageError, LETHAL, stamp_key)
+from .diagnostics import DEMONSTRATOR_STATUS, make_status
 from .qos import DEMONSTRATIONS, EVERY_SCENE
 from .spin import run_node
 from ..worlds.demonstrations import draw_pairs
@@ -49,11 +50,12 @@ class Demonstrator(Node):
             floating_point_range=[FloatingPointRange(from_value=0.1, to_value=600.0,
                                                      step=0.0)]))
         self.declare_parameter('seed', 0, ParameterDescriptor(
-            description='seed of the start/goal draws', read_only=True))
-        self.add_on_set_parameters_callback(self._check_parameters)
+            description='seed of the start/goal draws', read_only=True,
+            integer_range=[IntegerRange(from_value=0, to_value=2 ** 31 - 1, step=1)]))
         self.rng = np.random.default_rng(self.get_parameter('seed').value)
         self.counts = {'scenes': 0, 'requested': 0, 'published': 0, 'no_path': 0,
-                       'redrawn': 0, 'given_up': 0, 'retries': 0, 'bad_maps': 0}
+                       'redrawn': 0, 'given_up': 0, 'retries': 0, 'bad_maps': 0,
+                       'unpaired_dropped': 0}
         self._unpaired = OrderedDict()      # stamp -> {'occupancy': msg, 'true_cost': msg}
         self._scenes = OrderedDict()        # stamp -> scene record
         self._queue = deque()               # (stamp, start, goal, tries) waiting to be sent
@@ -67,18 +69,14 @@ class Demonstrator(Node):
                                  lambda m: self._on_grid('true_cost', m), EVERY_SCENE)
         self._client = self.create_client(GetPlan, self.get_parameter('planner_service').value)
         self.create_timer(0.05, self._pump)
+        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.create_timer(1.0, self._publish_diagnostics)
 
-    def _check_parameters(self, params):
-        for p in params:
-            if p.name == 'demos_per_scene' and not (isinstance(p.value, int)
-                                                    and 1 <= p.value <= 1000):
-                return SetParametersResult(successful=False,
-                                           reason='demos_per_scene must be in 1..1000')
-            if p.name == 'min_distance' and not (isinstance(p.value, float)
-                                                 and 0.0 <= p.value <= 0.9):
-                return SetParametersResult(successful=False,
-                                           reason='min_distance must be a float in [0, 0.9]')
-        return SetParametersResult(successful=True)
+    def _publish_diagnostics(self):
+        ready = self._client.service_is_ready()
+        state = 'working' if ready else f'waiting for {self._client.srv_name}'
+        self._diag_pub.publish(make_status(self, DEMONSTRATOR_STATUS, ready, state, {
+            'queued': len(self._queue), 'in_flight': len(self._in_flight), **self.counts}))
 
     # ------------------------------------------------------------- scenes
     def _on_grid(self, kind: str, msg: OccupancyGrid):
@@ -87,8 +85,14 @@ class Demonstrator(Node):
             return
         entry = self._unpaired.setdefault(key, {})
         entry[kind] = msg
-        while len(self._unpaired) > 16:     # a bounded wait for the other half
+        # A bounded wait for the other half. The two topics' queues are read one after
+        # the other, so a burst of scenes leaves up to a queue's depth of one half
+        # waiting: the bound is twice that depth, and what it drops is counted.
+        while len(self._unpaired) > 2 * EVERY_SCENE.depth:
             self._unpaired.popitem(last=False)
+            self.counts['unpaired_dropped'] += 1
+            self.get_logger().warning('dropped a scene: its other grid never arrived',
+                                      throttle_duration_sec=5.0)
         if len(entry) == 2:
             del self._unpaired[key]
             self._new_scene(key, entry['occupancy'], entry['true_cost'])

@@ -55,6 +55,7 @@ class Watcher(Node):
         self.grids = {'occupancy': {}, 'true_cost': {}, 'learned_costmap': {}}
         self.demos = {}
         self.diagnostics = {}
+        self.val_loss = {}          # iteration -> the learner's validation loss
         for topic in self.grids:
             self.create_subscription(OccupancyGrid, topic,
                                      lambda m, t=topic: self._grid(t, m), LATCHED)
@@ -71,6 +72,8 @@ class Watcher(Node):
 
     def _diag(self, msg):
         self.diagnostics = learner_status(msg) or self.diagnostics
+        if self.diagnostics.get('iteration', 0) >= 1:
+            self.val_loss[int(self.diagnostics['iteration'])] = self.diagnostics['val_loss']
 
 
 def spin_until(node, predicate, timeout):
@@ -192,6 +195,8 @@ def main(argv=None):
                           >= args.iterations, args.timeout)
         print(f'learner: {watcher.diagnostics.get("iteration", 0):.0f} iterations in '
               f'{time.monotonic() - t0:.0f} s' + ('' if done else ' (timed out)'))
+        print('val_loss by iteration: ' + ', '.join(
+            f'{k}: {v:.4f}' for k, v in sorted(watcher.val_loss.items())))
         metrics = report(watcher, args.out, 60.0)
         for key, value in metrics.items():
             # Counts come back from /diagnostics as floats: print them as integers.

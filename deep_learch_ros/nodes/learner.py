@@ -34,7 +34,7 @@ import struct
 import threading
 import time
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import OccupancyGrid, Path
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
@@ -44,7 +44,7 @@ from std_srvs.srv import Trigger
 import torch
 
 from .conversions import cost_to_values, grid_values, GridMessageError, make_grid, stamp_key
-from .diagnostics import LEARNER_STATUS
+from .diagnostics import LEARNER_STATUS, make_status
 from .journal import DEMO, Journal, JournalError, read_journal, SCENE
 from .qos import DEMONSTRATIONS, EVERY_SCENE, LATCHED
 from .spin import run_node
@@ -226,7 +226,7 @@ class LearnerNode(Node):
         self.checkpoint = self.get_parameter('checkpoint').value
         self.iteration = 0
         self.last_row = {}
-        self.trainer_counts = {'demonstrations': 0, 'dropped_bad': 0}
+        self.trainer_counts = {'demonstrations': 0, 'dropped_bad': 0}   # the trainer's
         self.trainer_restarts = 0
         self.state = 'waiting for scenes'
         self.iteration_end = None       # monotonic time the last iteration ended
@@ -336,7 +336,7 @@ class LearnerNode(Node):
             except TrainerDied as exc:
                 self._restart_trainer(exc)
                 continue
-            self.trainer_counts = answer['counts']
+            self._note_refusals(answer['counts'])
             if answer['kind'] != 'row':
                 self.state = answer['reason']
                 self._stop.wait(0.5)           # waits, does not spin a core
@@ -354,6 +354,15 @@ class LearnerNode(Node):
             self.get_logger().info(
                 f'iteration {row["iteration"]}: val_loss {row["val_loss"]:.4f} on '
                 f'{row["n_scenes"]} scenes, {row["n_demos"]} demonstrations')
+
+    def _note_refusals(self, counts):
+        new = {k: v - self.trainer_counts.get(k, 0) for k, v in counts.items()
+               if k.startswith('refused_') and v > self.trainer_counts.get(k, 0)}
+        if new:
+            self.get_logger().warning(
+                'refused demonstrations: ' + ', '.join(f'{n} {k[8:]}' for k, n in new.items())
+                + ' (see refused_* in /diagnostics)', throttle_duration_sec=5.0)
+        self.trainer_counts = counts
 
     def _restart_trainer(self, exc):
         self.trainer_restarts += 1
@@ -387,24 +396,15 @@ class LearnerNode(Node):
         self._cost_pub.publish(msg)
 
     def _publish_diagnostics(self):
-        status = DiagnosticStatus()
-        status.name = LEARNER_STATUS
-        status.hardware_id = self.get_fully_qualified_name()
-        status.level = DiagnosticStatus.OK if self.state == 'training' else DiagnosticStatus.WARN
-        status.message = self.state
-        counts = dict(self.buffer.counts)
+        counts = {**self.trainer_counts, **self.buffer.counts}
         counts['dropped_bad'] += self.trainer_counts['dropped_bad']
         values = {'iteration': self.iteration,
                   'val_loss': self.last_row.get('val_loss', float('nan')),
                   'iteration_finished_unix': self.last_row.get('finished_unix', 0.0),
                   'pending': len(self.buffer.pending),
-                  'demonstrations': self.trainer_counts['demonstrations'],
                   'trainer_restarts': self.trainer_restarts, **counts}
-        status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
-        msg = DiagnosticArray()
-        msg.header.stamp = self.get_clock().now().to_msg()
-        msg.status = [status]
-        self._diag_pub.publish(msg)
+        self._diag_pub.publish(make_status(self, LEARNER_STATUS, self.state == 'training',
+                                           self.state, values))
 
     # -------------------------------------------------------- checkpoints
     def journal_path(self):

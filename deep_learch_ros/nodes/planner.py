@@ -14,17 +14,25 @@ from collections import OrderedDict
 import math
 import threading
 
+from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import OccupancyGrid, Path
 from nav_msgs.srv import GetPlan
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 
 from .conversions import (grid_to_metres, grid_values, GridMessageError, make_path,
                           metres_to_grid, stamp_key, values_to_cost)
+from .diagnostics import make_status, PLANNER_STATUS
 from .qos import EVERY_SCENE
 from .spin import run_node
 from ..planning import plan, PlanningError
+
+
+#: Why a request got an empty path, each counted as ``refused_<why>``: a bad
+#: tolerance, no map yet, no cached map of the start's stamp, a pose in another frame,
+#: or the core planner's refusal (off the map, in an obstacle, no path).
+REFUSALS = ('tolerance', 'no_map', 'stamp', 'frame', 'planning')
 
 
 class PlannerNode(Node):
@@ -34,17 +42,24 @@ class PlannerNode(Node):
         super().__init__('planner', **kwargs)
         self.declare_parameter('cost_topic', 'learned_costmap', ParameterDescriptor(
             description='cost map topic (nav_msgs/OccupancyGrid) to plan on', read_only=True))
+        # Ranges in the descriptors: rclpy refuses a value outside them, at start-up
+        # (the node exits with the reason) and when set later (the old value stays).
         self.declare_parameter('cost_max', 10.0, ParameterDescriptor(
-            description='cost of grid value 99 (the shared linear cost mapping)'))
+            description='cost of grid value 99 (the shared linear cost mapping)',
+            floating_point_range=[FloatingPointRange(from_value=1e-6, to_value=1e6,
+                                                     step=0.0)]))
         self.declare_parameter('unknown_cost', 5.0, ParameterDescriptor(
-            description='cost of an unknown (-1) cell; a negative value makes it lethal'))
+            description='cost of an unknown (-1) cell; a negative value makes it lethal',
+            floating_point_range=[FloatingPointRange(from_value=-1.0, to_value=1e6,
+                                                     step=0.0)]))
         self.declare_parameter('cache_size', 16, ParameterDescriptor(
-            description='how many past cost maps to keep for stamped requests (1..1000)'))
-        self.add_on_set_parameters_callback(self._check_parameters)
+            description='how many past cost maps to keep for stamped requests',
+            integer_range=[IntegerRange(from_value=1, to_value=1000, step=1)]))
         self._lock = threading.Lock()
         self._maps = OrderedDict()          # map_load_time (ns) -> (msg, cost array)
         self._newest = None
-        self.counts = {'maps': 0, 'bad_maps': 0, 'requests': 0, 'answered': 0, 'refused': 0}
+        self.counts = {'maps': 0, 'bad_maps': 0, 'requests': 0, 'answered': 0, 'refused': 0,
+                       **{f'refused_{why}': 0 for why in REFUSALS}}
         group = ReentrantCallbackGroup()
         topic = self.get_parameter('cost_topic').value
         # A 50-deep transient_local reader: a planner (re)started late gets the writer's
@@ -53,20 +68,15 @@ class PlannerNode(Node):
                                  callback_group=group)
         self._plan_pub = self.create_publisher(Path, 'plan', 10)
         self.create_service(GetPlan, 'get_plan', self._on_get_plan, callback_group=group)
+        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.create_timer(1.0, self._publish_diagnostics)
         self.get_logger().info(f'planning with Field D* on {self.resolve_topic_name(topic)}')
 
-    def _check_parameters(self, params):
-        for p in params:
-            if p.name == 'cost_max' and not (isinstance(p.value, float) and p.value > 0):
-                return SetParametersResult(successful=False,
-                                           reason='cost_max must be a positive float')
-            if p.name == 'unknown_cost' and not isinstance(p.value, float):
-                return SetParametersResult(successful=False, reason='unknown_cost is a float')
-            if p.name == 'cache_size' and not (isinstance(p.value, int)
-                                               and 1 <= p.value <= 1000):
-                return SetParametersResult(successful=False,
-                                           reason='cache_size must be an integer in 1..1000')
-        return SetParametersResult(successful=True)
+    def _publish_diagnostics(self):
+        state = 'planning' if self._newest is not None else 'waiting for a cost map'
+        self._diag_pub.publish(make_status(self, PLANNER_STATUS, self._newest is not None,
+                                           state, {'cached_maps': len(self._maps),
+                                                   **self.counts}))
 
     def _on_map(self, msg: OccupancyGrid):
         try:
@@ -87,8 +97,9 @@ class PlannerNode(Node):
                 self._maps.popitem(last=False)
             self.counts['maps'] += 1
 
-    def _refuse(self, response, reason: str):
+    def _refuse(self, response, why: str, reason: str):
         self.counts['refused'] += 1
+        self.counts[f'refused_{why}'] += 1
         self.get_logger().warning(f'no plan: {reason}', throttle_duration_sec=2.0)
         response.plan = Path()
         return response
@@ -97,21 +108,24 @@ class PlannerNode(Node):
         self.counts['requests'] += 1
         tolerance = float(request.tolerance)
         if not math.isfinite(tolerance) or tolerance < 0:
-            return self._refuse(response, f'tolerance {tolerance} is not a number >= 0')
+            return self._refuse(response, 'tolerance',
+                                f'tolerance {tolerance} is not a number >= 0')
         with self._lock:
             if self._newest is None:
-                return self._refuse(response, 'no cost map received yet')
+                return self._refuse(response, 'no_map', 'no cost map received yet')
             stamp = request.start.header.stamp
             key = self._newest if stamp.sec == 0 and stamp.nanosec == 0 else stamp_key(stamp)
             if key not in self._maps:
-                return self._refuse(response, f'no cached cost map with map_load_time '
-                                              f'{stamp.sec}.{stamp.nanosec:09d}')
+                return self._refuse(response, 'stamp',
+                                    f'no cached cost map with map_load_time '
+                                    f'{stamp.sec}.{stamp.nanosec:09d}')
             msg, cost = self._maps[key]
         frame = msg.header.frame_id
         for name, pose in (('start', request.start), ('goal', request.goal)):
             if pose.header.frame_id not in ('', frame):
-                return self._refuse(response, f'{name} is in frame {pose.header.frame_id!r}, '
-                                              f'the map in {frame!r}')
+                return self._refuse(response, 'frame',
+                                    f'{name} is in frame {pose.header.frame_id!r}, '
+                                    f'the map in {frame!r}')
         start = metres_to_grid(msg.info, request.start.pose.position.x,
                                request.start.pose.position.y)
         goal = metres_to_grid(msg.info, request.goal.pose.position.x,
@@ -119,7 +133,7 @@ class PlannerNode(Node):
         try:
             result = plan(cost, start, goal)
         except PlanningError as exc:
-            return self._refuse(response, str(exc))
+            return self._refuse(response, 'planning', str(exc))
         response.plan = make_path(grid_to_metres(msg.info, result.path), frame,
                                   msg.info.map_load_time)
         self.counts['answered'] += 1

@@ -15,6 +15,7 @@ import threading
 import time
 
 import rclpy
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 
@@ -48,7 +49,8 @@ class StopFlag:
         self.event.set()
 
 
-def run_node(make_node, args=None, before_destroy=None, fatal=(ValueError,)) -> None:
+def run_node(make_node, args=None, before_destroy=None,
+             fatal=(ValueError, ParameterException)) -> None:
     """
     Create the node with ``make_node()``, spin it until a stop signal, shut down cleanly.
 
@@ -56,8 +58,9 @@ def run_node(make_node, args=None, before_destroy=None, fatal=(ValueError,)) -> 
     1,450 serialized Paths a second where it took 4,700 (measured, one
     subscription), and no callback here blocks. ``before_destroy(node)`` runs
     before the node is destroyed (the learner checkpoints there). An exception
-    of a ``fatal`` type while creating the node (a bad setting or file) ends the
-    process with status 2 and one line.
+    of a ``fatal`` type while creating the node (a bad setting or file: rclpy's own
+    out-of-range or wrong-type refusals included) ends the process with status 2 and
+    one line.
     """
     stop = StopFlag()
     stop.install()

@@ -47,28 +47,42 @@ class SceneRecord:
     frame_id: str
 
 
+#: Why a demonstration is refused, each counted as ``refused_<why>``.
+REFUSALS = ('unreadable', 'too_short', 'not_finite', 'off_map', 'frame', 'obstacle')
+
+
 def decode_demonstration(data: bytes, scene: SceneRecord):
     """
-    Return the demonstration's polyline [n, 2] in grid coordinates, or None if unusable.
+    Return (polyline [n, 2] in grid coordinates, None), or (None, why it is refused).
 
-    Unusable: bytes that are not a nav_msgs/Path, fewer than two poses, a NaN or
-    inf coordinate, a pose off the map, or a frame other than the scene's.
+    Refused (:data:`REFUSALS`): bytes that are not a nav_msgs/Path, fewer than two
+    poses, a NaN or inf coordinate, a pose off the map, a frame other than the
+    scene's, or a path through an occupied cell of the scene (an expert does not
+    drive through what it sees; its cost there would be infinite). Running along an
+    obstacle's edge is kept.
     """
     from nav_msgs.msg import Path
     from rclpy.serialization import deserialize_message
     from .conversions import path_points
+    from ..planning import path_cost
+    from ..worlds.occupancy import OCCUPIED
     try:
         msg = deserialize_message(data, Path)
     except Exception:             # whatever the bytes: refused, counted by the caller
-        return None
-    if msg.header.frame_id not in ('', scene.frame_id) or len(msg.poses) < 2:
-        return None
+        return None, 'unreadable'
+    if msg.header.frame_id not in ('', scene.frame_id):
+        return None, 'frame'
+    if len(msg.poses) < 2:
+        return None, 'too_short'
     grid = (path_points(msg) - np.asarray(scene.origin, dtype=np.float64)) / scene.resolution
+    if not np.isfinite(grid).all():
+        return None, 'not_finite'
     h, w = scene.values.shape
-    if not np.isfinite(grid).all() or (grid < 0).any() or (grid[:, 0] > w).any() \
-            or (grid[:, 1] > h).any():
-        return None
-    return grid
+    if (grid < 0).any() or (grid[:, 0] > w).any() or (grid[:, 1] > h).any():
+        return None, 'off_map'
+    if not np.isfinite(path_cost(np.where(scene.values == OCCUPIED, np.inf, 1.0), grid)):
+        return None, 'obstacle'
+    return grid, None
 
 
 class TrainingState:
@@ -82,7 +96,8 @@ class TrainingState:
         self.scenes = {}           # key -> SceneRecord
         self.demos = {}            # key -> list of [n, 2] polylines
         self.trainer = None
-        self.counts = {'demonstrations': 0, 'dropped_bad': 0}
+        self.counts = {'demonstrations': 0, 'dropped_bad': 0,
+                       **{f'refused_{why}': 0 for why in REFUSALS}}
 
     def add(self, scenes, demos, dropped) -> None:
         """Take in new scenes and demonstrations; forget dropped scenes."""
@@ -91,9 +106,12 @@ class TrainingState:
             self.demos.setdefault(scene.key, [])
         for key, data in demos:
             scene = self.scenes.get(key)
-            grid = None if scene is None else decode_demonstration(data, scene)
+            if scene is None:          # its scene was dropped meanwhile (counted there)
+                continue
+            grid, why = decode_demonstration(data, scene)
             if grid is None:
                 self.counts['dropped_bad'] += 1
+                self.counts[f'refused_{why}'] += 1
                 continue
             self.demos[key].append(grid)
             self.counts['demonstrations'] += 1

@@ -9,14 +9,15 @@ of ``deep-learch generate --seed`` with the same type and size. A scene is publi
 ``1 / rate`` seconds, or, with ``rate`` 0, on each call of ``~/next`` (std_srvs/Trigger).
 """
 
+from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import OccupancyGrid
-from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
-                                SetParametersResult)
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.node import Node
 from rclpy.time import Time
 from std_srvs.srv import Trigger
 
 from .conversions import cost_to_values, make_grid
+from .diagnostics import make_status, WORLD_STATUS
 from .qos import EVERY_SCENE
 from .spin import run_node
 from ..worlds import DatasetError, KINDS, load_dataset, make_scene
@@ -40,14 +41,18 @@ class WorldPublisher(Node):
         self.declare_parameter('size', 32, ParameterDescriptor(
             description='grid side in cells, for drawn scenes',
             integer_range=[IntegerRange(from_value=8, to_value=1024, step=1)], **ro))
-        self.declare_parameter('seed', 0, ParameterDescriptor(description='scene seed', **ro))
+        self.declare_parameter('seed', 0, ParameterDescriptor(
+            description='scene seed', integer_range=[IntegerRange(
+                from_value=0, to_value=2 ** 31 - 1, step=1)], **ro))
         self.declare_parameter('resolution', 0.1, ParameterDescriptor(
             description='metres per cell', floating_point_range=_float_range(1e-4, 100.0),
             **ro))
         self.declare_parameter('origin_x', 0.0, ParameterDescriptor(
-            description='map origin x in metres', **ro))
+            description='map origin x in metres', floating_point_range=_float_range(-1e6, 1e6),
+            **ro))
         self.declare_parameter('origin_y', 0.0, ParameterDescriptor(
-            description='map origin y in metres', **ro))
+            description='map origin y in metres', floating_point_range=_float_range(-1e6, 1e6),
+            **ro))
         self.declare_parameter('frame_id', 'map', ParameterDescriptor(
             description='frame of the grids', **ro))
         self.declare_parameter('cost_max', 10.0, ParameterDescriptor(
@@ -56,7 +61,7 @@ class WorldPublisher(Node):
         self.declare_parameter('rate', 1.0, ParameterDescriptor(
             description='scenes per second; 0 publishes only on ~/next',
             floating_point_range=_float_range(0.0, 1000.0)))
-        self.add_on_set_parameters_callback(self._check_parameters)
+        self.add_post_set_parameters_callback(self._on_parameters_set)
 
         kind = self.get_parameter('dataset').value
         if kind not in KINDS:
@@ -75,15 +80,15 @@ class WorldPublisher(Node):
         self.create_service(Trigger, '~/next', self._on_next)
         self._timer = None
         self._set_rate(self.get_parameter('rate').value)
+        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.create_timer(1.0, lambda: self._diag_pub.publish(make_status(
+            self, WORLD_STATUS, True, 'publishing', {'scenes': self.scene_index})))
 
-    def _check_parameters(self, params):
+    def _on_parameters_set(self, params):
+        # After rclpy accepted them (type and range of the descriptors): apply.
         for p in params:
             if p.name == 'rate':
-                if not isinstance(p.value, float) or not 0.0 <= p.value <= 1000.0:
-                    return SetParametersResult(successful=False,
-                                               reason='rate must be a float in [0, 1000]')
                 self._set_rate(p.value)
-        return SetParametersResult(successful=True)
 
     def _set_rate(self, rate: float):
         if getattr(self, '_timer', None) is not None:
