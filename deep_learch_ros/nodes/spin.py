@@ -49,8 +49,7 @@ class StopFlag:
         self.event.set()
 
 
-def run_node(make_node, args=None, before_destroy=None,
-             fatal=(ValueError, ParameterException)) -> None:
+def run_node(make_node, args=None, before_destroy=None, fatal=(ValueError,)) -> None:
     """
     Create the node with ``make_node()``, spin it until a stop signal, shut down cleanly.
 
@@ -58,9 +57,9 @@ def run_node(make_node, args=None, before_destroy=None,
     1,450 serialized Paths a second where it took 4,700 (measured, one
     subscription), and no callback here blocks. ``before_destroy(node)`` runs
     before the node is destroyed (the learner checkpoints there). An exception
-    of a ``fatal`` type while creating the node (a bad setting or file: rclpy's own
-    out-of-range or wrong-type refusals included) ends the process with status 2 and
-    one line.
+    of a ``fatal`` type while creating the node (a bad setting or file), or rclpy's
+    refusal of a parameter value (out of its range, of the wrong type), ends the
+    process with status 2 and one line.
     """
     stop = StopFlag()
     stop.install()
@@ -75,7 +74,7 @@ def run_node(make_node, args=None, before_destroy=None,
             executor.spin_once(timeout_sec=POLL_S)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except fatal as exc:
+    except (ParameterException, *fatal) as exc:
         if node is not None:
             raise
         print(f'error: {exc}', file=sys.stderr)

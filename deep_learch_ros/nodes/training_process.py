@@ -75,6 +75,10 @@ def decode_demonstration(data: bytes, scene: SceneRecord):
     if len(msg.poses) < 2:
         return None, 'too_short'
     grid = (path_points(msg) - np.asarray(scene.origin, dtype=np.float64)) / scene.resolution
+    # Metres and back move a vertex on a cell edge by an ulp, maybe into an obstacle
+    # beside the edge: snap what is that close to a grid line back onto it.
+    nearest = np.round(grid)
+    grid = np.where(np.abs(grid - nearest) < 1e-6, nearest, grid)
     if not np.isfinite(grid).all():
         return None, 'not_finite'
     h, w = scene.values.shape

@@ -1,0 +1,139 @@
+"""
+Every declared parameter of every node: refused when set to a wrong type or out of range.
+
+Through each node's real ``~/set_parameters`` service: the answer says why, and
+``~/get_parameters`` still gives the old value. Then the same at start-up, for the
+console scripts: a bad value on the command line ends the process with status 2 and
+one line naming the parameter.
+"""
+
+import subprocess
+import sys
+from pathlib import Path
+
+from deep_learch_ros.nodes.demonstrator import Demonstrator
+from deep_learch_ros.nodes.learner import LearnerNode
+from deep_learch_ros.nodes.planner import PlannerNode
+from deep_learch_ros.nodes.world_publisher import WorldPublisher
+import pytest
+from rcl_interfaces.msg import ParameterType
+from rcl_interfaces.srv import GetParameters, SetParameters
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from ros_helpers import ros_env, RosGraph
+
+NODES = {'world_publisher': WorldPublisher, 'planner': PlannerNode,
+         'demonstrator': Demonstrator, 'learner': LearnerNode}
+BIN = Path(sys.executable).parent
+
+
+@pytest.fixture(scope='module')
+def graph():
+    g = RosGraph()
+    g.add(Node('param_probe', context=g.context))
+    for cls in NODES.values():
+        g.add(cls(context=g.context))
+    yield g
+    g.close()
+
+
+def _wrong_type(value):
+    """Return a value of another parameter type than ``value``'s."""
+    if isinstance(value, str):
+        return 3.5
+    if isinstance(value, bool):
+        return 'yes'
+    return 'not a number'
+
+
+def _cases():
+    """(node, parameter, value, what) for every parameter the nodes declare."""
+    g = RosGraph()
+    cases = []
+    try:
+        for name, cls in NODES.items():
+            node = cls(context=g.context)
+            for param in sorted(node._parameters):
+                value = node.get_parameter(param).value
+                cases.append((name, param, _wrong_type(value), 'wrong type'))
+                desc = node.describe_parameter(param)
+                for r in desc.integer_range:
+                    cases.append((name, param, r.from_value - 1, 'below range'))
+                    cases.append((name, param, r.to_value + 1, 'above range'))
+                for r in desc.floating_point_range:
+                    # rclpy accepts values within a relative 1e-6 of a bound: go past it.
+                    cases.append((name, param, r.from_value - max(1.0, abs(r.from_value)),
+                                  'below range'))
+                    cases.append((name, param, r.to_value + max(1.0, abs(r.to_value)),
+                                  'above range'))
+                    cases.append((name, param, float('nan'), 'nan'))
+                if desc.read_only:
+                    cases.append((name, param, value, 'read-only'))
+            node.destroy_node()
+    finally:
+        g.close()
+    return cases
+
+
+CASES = _cases()
+
+
+def _service(graph, node_name, srv_type, suffix):
+    probe = graph.nodes[0]
+    return probe.create_client(srv_type, f'/{node_name}/{suffix}')
+
+
+@pytest.mark.parametrize('node_name, param, value, what', CASES,
+                         ids=[f'{n}.{p}-{w}' for n, p, _, w in CASES])
+def test_a_bad_parameter_value_is_refused_and_the_old_one_kept(graph, node_name, param,
+                                                               value, what):
+    get = _service(graph, node_name, GetParameters, 'get_parameters')
+    before = graph.call(get, GetParameters.Request(names=[param])).values[0]
+    assert before.type != ParameterType.PARAMETER_NOT_SET
+    setter = _service(graph, node_name, SetParameters, 'set_parameters')
+    request = SetParameters.Request(parameters=[Parameter(param, value=value)
+                                                .to_parameter_msg()])
+    result = graph.call(setter, request).results[0]
+    assert not result.successful
+    assert result.reason
+    after = graph.call(get, GetParameters.Request(names=[param])).values[0]
+    assert after == before
+
+
+def test_every_node_declares_ranges_or_read_only_for_its_numbers():
+    """A number a user may change at run time has a range the node enforces."""
+    unchecked = []
+    g = RosGraph()
+    try:
+        for name, cls in NODES.items():
+            node = cls(context=g.context)
+            for param in node._parameters:
+                value = node.get_parameter(param).value
+                desc = node.describe_parameter(param)
+                if isinstance(value, (int, float)) and not isinstance(value, bool) \
+                        and not (desc.read_only or desc.integer_range
+                                 or desc.floating_point_range):
+                    unchecked.append(f'{name}.{param}')
+            node.destroy_node()
+    finally:
+        g.close()
+    assert unchecked == []
+
+
+@pytest.mark.parametrize('script, arg, message', [
+    ('world_publisher', 'rate:=-1.0', 'rate'),
+    ('world_publisher', 'size:=abc', 'size'),
+    ('world_publisher', 'dataset:=mars', 'dataset must be one of'),
+    ('planner', 'cache_size:=0', 'cache_size'),
+    ('planner', 'cost_max:=-2.0', 'cost_max'),
+    ('demonstrator', 'demos_per_scene:=0', 'demos_per_scene'),
+    ('demonstrator', 'min_distance:=2.0', 'min_distance'),
+    ('learner', 'width:=0', 'width must be at least 1'),
+    ('learner', 'eta:=fast', 'eta'),
+])
+def test_a_bad_setting_at_start_up_ends_the_node_with_one_line(script, arg, message):
+    proc = subprocess.run([str(BIN / script), '--ros-args', '-p', arg], env=ros_env(),
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2, proc.stderr[-2000:]
+    lines = [line for line in proc.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1 and lines[0].startswith('error: ') and message in lines[0], lines
