@@ -34,6 +34,7 @@ demonstrator:
     demos_per_scene: 20
     min_distance: 0.25             # fraction of the grid side
     max_redraws: 20
+    min_subscribers: 1             # hold requests until the learner listens (volatile topic)
     planner_service: /expert/get_plan
     request_timeout: 10.0
     seed: 0
@@ -65,6 +66,7 @@ learner:
     min_scenes: 8
     max_scenes: 2000               # memory cap: the oldest scenes go first (counted)
     max_demos_per_scene: 200
+    max_demos: 50000               # in all; beyond, the oldest scenes go (counted)
     max_pending: 5000              # demonstrations waiting for their scene
     pending_timeout: 10.0
     cost_max: 10.0

@@ -40,7 +40,7 @@ def _stamp():
 
 
 def _occupancy():
-    """A 16x16 scene: free, with a 4x4 obstacle block at cells 6..9."""
+    """Return a 16x16 scene: free, with a 4x4 obstacle block at cells 6..9."""
     values = np.zeros((SIZE, SIZE), dtype=np.int8)
     values[6:10, 6:10] = 100
     return values

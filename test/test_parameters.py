@@ -7,9 +7,9 @@ console scripts: a bad value on the command line ends the process with status 2 
 one line naming the parameter.
 """
 
+from pathlib import Path
 import subprocess
 import sys
-from pathlib import Path
 
 from deep_learch_ros.nodes.demonstrator import Demonstrator
 from deep_learch_ros.nodes.learner import LearnerNode

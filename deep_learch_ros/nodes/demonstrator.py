@@ -9,7 +9,9 @@ draws ``demos_per_scene`` start/goal pairs inside free cells, at least ``min_dis
 executor is never blocked. Each answer is published on ``demonstrations`` (nav_msgs/Path)
 stamped with the scene's ``map_load_time``. A pair with no path is drawn again (bounded);
 while the planner is unavailable, requests wait and are retried with a growing backoff,
-and nothing is skipped without a count and a log line.
+and nothing is skipped without a count and a log line. Demonstrations are volatile, so
+requests also wait while fewer than ``min_subscribers`` subscriptions on
+``demonstrations`` are matched (a learner still starting, or restarting, loses none).
 """
 
 from collections import deque, OrderedDict
@@ -40,6 +42,10 @@ class Demonstrator(Node):
             description='least start-goal distance, a fraction of the grid side',
             floating_point_range=[FloatingPointRange(from_value=0.0, to_value=0.9,
                                                      step=0.0)]))
+        self.declare_parameter('min_subscribers', 1, ParameterDescriptor(
+            description='ask for paths only while at least this many subscriptions on '
+                        'demonstrations are matched (volatile: unheard ones are lost)',
+            integer_range=[IntegerRange(from_value=0, to_value=100, step=1)]))
         self.declare_parameter('max_redraws', 20, ParameterDescriptor(
             description='pairs drawn again per scene when the planner finds no path',
             integer_range=[IntegerRange(from_value=0, to_value=10000, step=1)]))
@@ -74,7 +80,10 @@ class Demonstrator(Node):
 
     def _publish_diagnostics(self):
         ready = self._client.service_is_ready()
+        listeners = self._pub.get_subscription_count()
         state = 'working' if ready else f'waiting for {self._client.srv_name}'
+        if listeners < self.get_parameter('min_subscribers').value:
+            ready, state = False, f'waiting for subscribers ({listeners} matched)'
         self._diag_pub.publish(make_status(self, DEMONSTRATOR_STATUS, ready, state, {
             'queued': len(self._queue), 'in_flight': len(self._in_flight), **self.counts}))
 
@@ -137,6 +146,14 @@ class Demonstrator(Node):
                 self.counts['retries'] += 1
                 self._queue.appendleft(item)
         if not self._queue or now < self._next_try:
+            return
+        listeners = self._pub.get_subscription_count()
+        if listeners < self.get_parameter('min_subscribers').value:
+            # Demonstrations are volatile: hold the requests until the learner (and
+            # whoever else must hear them) is matched, rather than publish to no one.
+            self.get_logger().info(
+                f'{listeners} subscriber(s) on {self._pub.topic_name}; {len(self._queue)} '
+                'requests wait for min_subscribers', throttle_duration_sec=5.0)
             return
         if not self._client.service_is_ready():
             self.get_logger().warning(

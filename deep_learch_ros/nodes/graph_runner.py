@@ -32,8 +32,10 @@ from .conversions import grid_values, path_points, stamp_key, values_to_cost
 from .diagnostics import learner_status
 from .qos import DEMONSTRATIONS, LATCHED
 
-NODES = [('world_publisher', []), ('planner', ['-r', '__ns:=/expert']), ('demonstrator', []),
-         ('learner', []), ('planner', [])]
+# The demonstrator waits for two subscribers on demonstrations: the learner and the
+# runner's watcher (demonstrations are volatile: made before both listen, one is lost).
+NODES = [('world_publisher', []), ('planner', ['-r', '__ns:=/expert']),
+         ('demonstrator', ['-p', 'min_subscribers:=2']), ('learner', []), ('planner', [])]
 
 
 def default_config() -> str:
@@ -89,7 +91,8 @@ def start_graph(config: str, env: dict, log_dir: str, extra=None):
     bin_dir = os.path.dirname(sys.executable)
     procs = []
     for name, args in NODES:
-        log = open(os.path.join(log_dir, f'{name}{"_expert" if args else ""}.log'), 'w')
+        expert = '__ns:=/expert' in args
+        log = open(os.path.join(log_dir, f'{name}{"_expert" if expert else ""}.log'), 'w')
         cmd = [os.path.join(bin_dir, name), '--ros-args', '--params-file', config, *args,
                *(extra or {}).get(name, [])]
         procs.append(subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT,

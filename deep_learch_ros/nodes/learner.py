@@ -22,9 +22,10 @@ demonstration is appended to a journal (``<checkpoint stem>.journal``) as it arr
 a learner killed at any moment, SIGKILL included, restarts with all of its input and
 resumes from its last checkpoint, losing at most the iteration in progress.
 
-Memory is bounded: ``max_scenes`` scenes (the oldest dropped with their demonstrations,
-counted), ``max_demos_per_scene`` demonstrations each, ``max_pending`` waiting for a
-scene (beyond that, counted drops).
+Memory is bounded: ``max_scenes`` scenes and ``max_demos`` demonstrations in all (beyond
+either, the oldest scenes are dropped with their demonstrations, counted),
+``max_demos_per_scene`` demonstrations each, ``max_pending`` waiting for a scene (beyond
+that, counted drops).
 """
 
 from dataclasses import asdict, fields
@@ -75,14 +76,16 @@ class SceneBuffer:
     (:meth:`take_new`), and writes everything it accepts to the journal first.
     """
 
-    def __init__(self, max_scenes: int, max_demos_per_scene: int, max_pending: int,
-                 pending_timeout: float, journal=None):
+    def __init__(self, max_scenes: int, max_demos_per_scene: int, max_demos: int,
+                 max_pending: int, pending_timeout: float, journal=None):
         self.lock = threading.Lock()
         self.scenes = {}             # key -> {'values', 'info', 'frame_id', 'raw'}
         self.demos = {}              # key -> list of serialized demonstrations
         self.pending = []            # (arrival time, key, bytes) for unknown scenes
         self.max_scenes = max_scenes
         self.max_demos_per_scene = max_demos_per_scene
+        self.max_demos = max_demos
+        self.n_demos = 0             # kept, all scenes together
         self.max_pending = max_pending
         self.pending_timeout = pending_timeout
         self.journal = journal
@@ -106,12 +109,7 @@ class SceneBuffer:
             self.newest = key
             self.counts['scenes'] += 1
             while len(self.scenes) > self.max_scenes:
-                oldest = min(self.scenes)
-                dropped = self.demos.pop(oldest)
-                self._live_bytes -= len(self.scenes.pop(oldest)['raw']) \
-                    + sum(len(d) for d in dropped)
-                self.counts['dropped_overflow'] += len(dropped)
-                self._dropped.append(oldest)
+                self._drop_oldest_scene()
             waiting = [p for p in self.pending if p[1] == key]
             self.pending = [p for p in self.pending if p[1] != key]
             for _, _, data in waiting:
@@ -135,13 +133,26 @@ class SceneBuffer:
                 self.counts['dropped_unknown_scene'] += 1
             self.pending.append((arrival, key, data))
 
+    def _drop_oldest_scene(self):
+        oldest = min(self.scenes)
+        dropped = self.demos.pop(oldest)
+        self._live_bytes -= len(self.scenes.pop(oldest)['raw']) + sum(len(d) for d in dropped)
+        self.n_demos -= len(dropped)
+        self.counts['dropped_overflow'] += len(dropped)
+        self._dropped.append(oldest)
+
     def _keep(self, key, data):
-        if len(self.demos[key]) >= self.max_demos_per_scene:
+        # Full: the oldest scenes go, with their demonstrations (the newest data
+        # matter most to an online learner), but never the scene this one is for.
+        while self.n_demos >= self.max_demos and min(self.scenes) != key:
+            self._drop_oldest_scene()
+        if len(self.demos[key]) >= self.max_demos_per_scene or self.n_demos >= self.max_demos:
             self.counts['dropped_overflow'] += 1
             return
         self.demos[key].append(data)
         self._new_demos.append((key, data))
         self._live_bytes += len(data)
+        self.n_demos += 1
         self.counts['received'] += 1
 
     def _journal(self, kind, data):
@@ -207,6 +218,9 @@ class LearnerNode(Node):
             description='scenes kept (the oldest dropped, counted)', **ro))
         self.declare_parameter('max_demos_per_scene', 200, ParameterDescriptor(
             description='demonstrations kept per scene (more are dropped, counted)', **ro))
+        self.declare_parameter('max_demos', 50000, ParameterDescriptor(
+            description='demonstrations kept in all (beyond: the oldest scenes are dropped '
+                        'with theirs, counted)', **ro))
         self.declare_parameter('max_pending', 5000, ParameterDescriptor(
             description='demonstrations held while their scene is unknown', **ro))
         self.declare_parameter('pending_timeout', 10.0, ParameterDescriptor(
@@ -239,6 +253,7 @@ class LearnerNode(Node):
         torch.set_num_threads(1)        # inference only here: leave the cores to training
         self.buffer = SceneBuffer(self.get_parameter('max_scenes').value,
                                   self.get_parameter('max_demos_per_scene').value,
+                                  self.get_parameter('max_demos').value,
                                   self.get_parameter('max_pending').value,
                                   self.get_parameter('pending_timeout').value)
         self._cost_pub = self.create_publisher(OccupancyGrid, 'learned_costmap', LATCHED)
@@ -257,6 +272,7 @@ class LearnerNode(Node):
 
     def _check_limits(self):
         for name, low in (('min_scenes', 1), ('max_scenes', 1), ('max_demos_per_scene', 1),
+                          ('max_demos', 1),
                           ('max_pending', 0), ('train_threads', 0)):
             if self.get_parameter(name).value < low:
                 raise ValueError(f'{name} must be >= {low}')
@@ -402,6 +418,7 @@ class LearnerNode(Node):
                   'val_loss': self.last_row.get('val_loss', float('nan')),
                   'iteration_finished_unix': self.last_row.get('finished_unix', 0.0),
                   'pending': len(self.buffer.pending),
+                  'scenes_kept': len(self.buffer.scenes), 'demos_kept': self.buffer.n_demos,
                   'trainer_restarts': self.trainer_restarts, **counts}
         self._diag_pub.publish(make_status(self, LEARNER_STATUS, self.state == 'training',
                                            self.state, values))

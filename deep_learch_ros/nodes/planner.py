@@ -24,7 +24,7 @@ from rclpy.node import Node
 from .conversions import (grid_to_metres, grid_values, GridMessageError, make_path,
                           metres_to_grid, stamp_key, values_to_cost)
 from .diagnostics import make_status, PLANNER_STATUS
-from .qos import EVERY_SCENE
+from .qos import EVERY_SCENE, SERVICE_QUEUE
 from .spin import run_node
 from ..planning import plan, PlanningError
 
@@ -67,7 +67,8 @@ class PlannerNode(Node):
         self.create_subscription(OccupancyGrid, topic, self._on_map, EVERY_SCENE,
                                  callback_group=group)
         self._plan_pub = self.create_publisher(Path, 'plan', 10)
-        self.create_service(GetPlan, 'get_plan', self._on_get_plan, callback_group=group)
+        self.create_service(GetPlan, 'get_plan', self._on_get_plan, qos_profile=SERVICE_QUEUE,
+                            callback_group=group)
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.create_timer(1.0, self._publish_diagnostics)
         self.get_logger().info(f'planning with Field D* on {self.resolve_topic_name(topic)}')

@@ -1,0 +1,95 @@
+"""
+Scripting the node graph from tests and benchmarks (no rosbags, no ros2cli).
+
+:class:`NodeProcesses` starts the console scripts as processes (each in its own
+process group, its log in a file) and stops them with Ctrl-C, returning their exit
+codes; :class:`StatusCache` keeps the latest ``/diagnostics`` values of every node;
+:func:`rss_mb` measures a process's memory with its children (the learner's
+training process).
+"""
+
+import os
+import signal
+import subprocess
+import sys
+
+from diagnostic_msgs.msg import DiagnosticArray
+
+from .diagnostics import read_status
+
+
+def rss_mb(pid: int, children: bool = True) -> float:
+    """Return the resident memory (MB) of process ``pid``, with its descendants (Linux)."""
+    total = 0.0
+    with open(f'/proc/{pid}/status') as f:
+        for line in f:
+            if line.startswith('VmRSS:'):
+                total += int(line.split()[1]) / 1024
+    if not children:
+        return total
+    for task in os.listdir(f'/proc/{pid}/task'):
+        try:
+            with open(f'/proc/{pid}/task/{task}/children') as f:
+                children = f.read().split()
+        except FileNotFoundError:      # the thread ended meanwhile
+            continue
+        for child in children:
+            try:
+                total += rss_mb(int(child))
+            except FileNotFoundError:
+                pass
+    return total
+
+
+class NodeProcesses:
+    """Node processes started from the console scripts, stopped with Ctrl-C."""
+
+    def __init__(self, env: dict, log_dir: str, bin_dir: str = None):
+        self.env = env
+        self.log_dir = log_dir
+        self.bin_dir = bin_dir or os.path.dirname(sys.executable)
+        self.procs = {}
+
+    def start(self, name: str, script: str, *params: str, args=()) -> subprocess.Popen:
+        """Start ``script`` as node ``name`` with ``-p`` ``params``; its log: ``<name>.log``."""
+        cmd = [os.path.join(self.bin_dir, script), '--ros-args', '-r', f'__node:={name}',
+               *args]
+        for p in params:
+            cmd += ['-p', p]
+        log = open(os.path.join(self.log_dir, f'{name}.log'), 'w')
+        self.procs[name] = subprocess.Popen(cmd, env=self.env, stdout=log,
+                                            stderr=subprocess.STDOUT, start_new_session=True)
+        log.close()          # the child has it
+        return self.procs[name]
+
+    def stop(self, timeout: float = 60.0) -> dict:
+        """Send SIGINT to every process group still running; return {name: exit code}."""
+        for proc in self.procs.values():
+            if proc.poll() is None:
+                os.killpg(proc.pid, signal.SIGINT)
+        codes = {}
+        for name, proc in self.procs.items():
+            try:
+                codes[name] = proc.wait(timeout=timeout)
+            except subprocess.TimeoutExpired:
+                os.killpg(proc.pid, signal.SIGKILL)
+                codes[name] = proc.wait()
+        return codes
+
+
+class StatusCache:
+    """The latest ``/diagnostics`` values of each deep_learch_ros node, by node name."""
+
+    def __init__(self, node):
+        self.by_node = {}
+        node.create_subscription(DiagnosticArray, '/diagnostics', self._on, 50)
+
+    def _on(self, msg: DiagnosticArray):
+        for status in msg.status:
+            if status.name.startswith('deep_learch_ros: '):
+                self.by_node[status.hardware_id] = read_status(msg, status.name,
+                                                               status.hardware_id)
+
+    def get(self, node: str, key: str, default: float = -1.0):
+        """Return value ``key`` of node ``node`` (fully qualified name), or ``default``."""
+        return self.by_node.get(node, {}).get(key, default)
