@@ -12,7 +12,7 @@ from deep_learch_ros.nodes.conversions import (cost_to_values, make_grid, make_p
                                                metres_to_grid, values_to_cost)
 from deep_learch_ros.nodes.learner import SceneBuffer
 from deep_learch_ros.nodes.qos import DEMONSTRATIONS, LATCHED, SERVICE_QUEUE
-from deep_learch_ros.nodes.scripting import NodeProcesses, rss_mb, StatusCache
+from deep_learch_ros.nodes.scripting import cpu_seconds, NodeProcesses, rss_mb, StatusCache
 from deep_learch_ros.planning import plan, PlanningError
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import OccupancyGrid, Path as PathMsg
@@ -190,3 +190,28 @@ def test_a_scene_stream_at_50_hz_keeps_memory_within_the_buffers(setup):
         print(f'{name}: {samples[3][name]:.0f} -> {samples[-1][name]:.0f} MB')
         assert growth < 15, (name, [round(s[name]) for s in samples])
     assert procs.stop() == {'world_publisher': 0, 'learner': 0, 'planner': 0}
+
+
+def test_an_idle_learner_waits_reports_and_spins_no_core(setup):
+    """Before any scene, then with scenes but no demonstrations: < 5% of a core."""
+    graph, procs = setup
+    learner = procs.start('learner', 'learner')
+    probe = graph.add(Node('idle_probe', context=graph.context))
+    status = StatusCache(probe)
+    occ = probe.create_publisher(OccupancyGrid, 'occupancy', LATCHED)
+    assert graph.spin_until(lambda: status.get('/learner', 'scenes') == 0, 90)
+    for phase in ('no scene', 'scenes, no demonstrations'):
+        if phase != 'no scene':
+            for k in range(3):
+                occ.publish(make_grid(np.zeros((16, 16), np.int8), 0.1, (0.0, 0.0), 'map',
+                                      Time(seconds=50 + k).to_msg()))
+                assert graph.spin_until(lambda: status.get('/learner', 'scenes') == k + 1, 20)
+        graph.spin_until(lambda: False, 2.0)      # settle
+        t0, cpu0 = time.monotonic(), cpu_seconds(learner.pid)
+        graph.spin_until(lambda: False, 6.0)
+        share = (cpu_seconds(learner.pid) - cpu0) / (time.monotonic() - t0)
+        print(f'{phase}: {100 * share:.1f}% of a core')
+        assert share < 0.05, phase
+        state = status.by_node['/learner']['state']
+        assert state.startswith('waiting for scenes ('), state
+    assert procs.stop()['learner'] == 0

@@ -300,6 +300,7 @@ def test_demonstrator_waits_out_a_planner_restart_and_skips_no_scene(graph):
     demonstrator = graph.add(Demonstrator(context=graph.context, parameter_overrides=[
         Parameter('demos_per_scene', value=4)]))
     probe = graph.add(Node('probe', context=graph.context))
+    probe.create_subscription(PathMsg, 'demonstrations', lambda m: None, DEMONSTRATIONS)
     trigger = probe.create_client(Trigger, '/world_publisher/next')
     expert = _expert(graph)
     graph.call(trigger, Trigger.Request())
@@ -354,3 +355,22 @@ def test_whole_graph_learns_validation_loss_falls_over_iterations(tmp_path):
     assert losses[5] < losses[1], losses
     assert watcher.diagnostics['dropped_unknown_scene'] == 0
     assert codes == [0] * 5, codes
+
+
+def test_demonstrator_holds_its_requests_until_a_learner_listens(graph):
+    """Demonstrations are volatile: none is made while nobody subscribes to them."""
+    _world(graph)
+    _expert(graph)
+    demonstrator = graph.add(Demonstrator(context=graph.context, parameter_overrides=[
+        Parameter('demos_per_scene', value=3)]))
+    probe = graph.add(Node('probe', context=graph.context))
+    trigger = probe.create_client(Trigger, '/world_publisher/next')
+    for _ in range(2):
+        graph.call(trigger, Trigger.Request())
+    assert graph.spin_until(lambda: demonstrator.counts['scenes'] == 2, 10)
+    graph.spin_until(lambda: False, 1.5)
+    assert demonstrator.counts['requested'] == 0 and demonstrator.counts['published'] == 0
+    heard = []
+    probe.create_subscription(PathMsg, 'demonstrations', heard.append, DEMONSTRATIONS)
+    assert graph.spin_until(lambda: len(heard) == 6, 30), demonstrator.counts
+    assert demonstrator.counts['published'] == 6 and demonstrator.counts['given_up'] == 0

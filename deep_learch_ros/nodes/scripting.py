@@ -4,8 +4,8 @@ Scripting the node graph from tests and benchmarks (no rosbags, no ros2cli).
 :class:`NodeProcesses` starts the console scripts as processes (each in its own
 process group, its log in a file) and stops them with Ctrl-C, returning their exit
 codes; :class:`StatusCache` keeps the latest ``/diagnostics`` values of every node;
-:func:`rss_mb` measures a process's memory with its children (the learner's
-training process).
+:func:`rss_mb` and :func:`cpu_seconds` measure a process with its children (the
+learner's training process).
 """
 
 import os
@@ -27,17 +27,35 @@ def rss_mb(pid: int, children: bool = True) -> float:
                 total += int(line.split()[1]) / 1024
     if not children:
         return total
+    for child in _children(pid):
+        try:
+            total += rss_mb(child)
+        except FileNotFoundError:
+            pass
+    return total
+
+
+def _children(pid: int) -> list:
+    found = []
     for task in os.listdir(f'/proc/{pid}/task'):
         try:
             with open(f'/proc/{pid}/task/{task}/children') as f:
-                children = f.read().split()
+                found += [int(c) for c in f.read().split()]
         except FileNotFoundError:      # the thread ended meanwhile
             continue
-        for child in children:
-            try:
-                total += rss_mb(int(child))
-            except FileNotFoundError:
-                pass
+    return found
+
+
+def cpu_seconds(pid: int) -> float:
+    """Return the CPU time (user + system, s) process ``pid`` and its descendants used."""
+    with open(f'/proc/{pid}/stat') as f:
+        fields = f.read().rsplit(')', 1)[1].split()
+    total = (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+    for child in _children(pid):
+        try:
+            total += cpu_seconds(child)
+        except FileNotFoundError:
+            pass
     return total
 
 
