@@ -179,6 +179,9 @@ def demo_burst(procs, spin, n_demos) -> dict:
     rng = np.random.default_rng(1)
     msgs = [make_path(0.1 * data.demo(d), 'map', stamps[data.demo_scene[d]])
             for d in rng.integers(0, data.n_demos, n_demos)]
+    # One demonstration per scene first, so that it trains; then the burst, meanwhile.
+    for d in range(0, data.n_demos, data.n_demos // data.n_scenes):
+        demos.publish(make_path(0.1 * data.demo(d), 'map', stamps[data.demo_scene[d]]))
     assert spin.until(lambda: status.get('/learner', 'iteration') >= 1, 300), 'no training'
     before = rss_mb(learner.pid)
     iteration = status.get('/learner', 'iteration')
@@ -192,14 +195,16 @@ def demo_burst(procs, spin, n_demos) -> dict:
         nonlocal peak
         peak = max(peak, rss_mb(learner.pid))
         return status.get('/learner', 'received') + status.get('/learner', 'dropped_overflow') \
-            >= n_demos
+            >= n_demos + data.n_scenes
     complete = spin.until(accounted, 300)
     ingest = time.perf_counter() - t0
     trained_on = spin.until(lambda: status.get('/learner', 'iteration') >= iteration + 2, 300)
     after = rss_mb(learner.pid)
     values = status.by_node['/learner']
     code = procs.stop()['learner']
-    return {'sent': n_demos, 'kept': values['received'], 'dropped_overflow':
+    first = data.n_scenes
+    return {'sent': n_demos, 'sent_before': first, 'kept': values['received'] - first,
+            'dropped_overflow':
             values['dropped_overflow'], 'accounted': complete, 'publish_seconds': published,
             'ingest_seconds': ingest, 'rss_before_mb': before, 'rss_peak_mb': peak,
             'rss_after_mb': after, 'trained_on': trained_on, 'exit_code': code}
@@ -236,6 +241,7 @@ def main(argv=None):
     parser.add_argument('--requests', type=int, default=200)
     parser.add_argument('--demos', type=int, default=10000)
     parser.add_argument('--stream-seconds', type=float, default=60.0)
+    parser.add_argument('--parts', default='get_plan,demo_burst,scene_stream')
     parser.add_argument('--out', default=default_out('load'))
     args = parser.parse_args(argv)
     rclpy.init()
@@ -246,10 +252,12 @@ def main(argv=None):
                           ('demo_burst', lambda p, s: demo_burst(p, s, args.demos)),
                           ('scene_stream', lambda p, s: scene_stream(p, s,
                                                                      args.stream_seconds))):
+            if name not in args.parts.split(','):
+                continue
             procs = NodeProcesses(dict(os.environ), tempfile.mkdtemp(prefix=f'load_{name}_'))
             spin = Spinner()
             try:
-                report[name] = run(procs, spin, )
+                report[name] = run(procs, spin)
             finally:
                 procs.stop()
                 for node in spin.executor.get_nodes():

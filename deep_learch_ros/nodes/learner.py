@@ -53,7 +53,9 @@ from .training_process import SceneRecord, trainer_main
 from ..learning.checkpoint import CheckpointError, load_checkpoint
 from ..learning.trainer import network_from_checkpoint, predict_costs, TrainConfig
 
-_TRAIN_DEFAULTS = TrainConfig(width=16)
+# The node's defaults, as in config/deep_learch.yaml: online, training starts on a few
+# scenes, where the fully convolutional network generalises and the others overfit.
+_TRAIN_DEFAULTS = TrainConfig(model='conv_only', width=16)
 
 
 def serialized_stamp_key(data: bytes) -> int:

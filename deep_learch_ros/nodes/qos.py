@@ -23,10 +23,11 @@ EVERY_SCENE = QoSProfile(depth=50, history=HistoryPolicy.KEEP_LAST,
                          reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
-#: ``get_plan``: reliable, volatile, a 1,000-deep queue. With rclpy's default (depth 10)
-#: a burst of requests from several clients overwrote all but 14 of 200 before the
-#: planner took them (test_load). A client that sends many at once needs a deep queue
-#: for its answers too: pass this profile to ``create_client``.
-SERVICE_QUEUE = QoSProfile(depth=1000, history=HistoryPolicy.KEEP_LAST,
+#: ``get_plan``: reliable, volatile, keep all. With rclpy's default (keep the last 10) a
+#: burst of requests from several clients overwrote all but 14 of 200 before the planner
+#: took them (test_load); with keep-last 1,000 a burst of 1,600 never got all its
+#: answers. Keep-all holds them, the writers wait instead (bench/load.py). A client that
+#: sends many at once needs it for its answers too: pass this profile to create_client.
+SERVICE_QUEUE = QoSProfile(depth=1000, history=HistoryPolicy.KEEP_ALL,
                            reliability=ReliabilityPolicy.RELIABLE,
                            durability=DurabilityPolicy.VOLATILE)
