@@ -50,8 +50,8 @@ def files(tmp_path_factory):
     made['pickled_data'] = tmp / 'pickled.npz'
     with np.load(good) as npz:
         arrays = {k: npz[k] for k in npz.files}
-    np.savez(made['pickled_data'], **dict(arrays, params=np.array([_Exploit(marker)],
-                                                                   dtype=object)))
+    exploit = np.array([_Exploit(marker)], dtype=object)
+    np.savez(made['pickled_data'], **dict(arrays, params=exploit))
     made['truncated_checkpoint'] = tmp / 'truncated.pt'
     made['truncated_checkpoint'].write_bytes(checkpoint.read_bytes()[:200])
     made['pickled_checkpoint'] = tmp / 'evil.pt'
