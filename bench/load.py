@@ -32,11 +32,10 @@ sys.path.insert(0, os.path.join(os.path.dirname(__file__), '..'))
 from common import default_out, write_report  # noqa: E402
 
 from deep_learch_ros.nodes.conversions import (cost_to_values, make_grid, make_path,  # noqa
-                                               metres_to_grid, values_to_cost)
+                                               make_pose, metres_to_grid, values_to_cost)
 from deep_learch_ros.nodes.qos import DEMONSTRATIONS, LATCHED, SERVICE_QUEUE  # noqa: E402
 from deep_learch_ros.nodes.scripting import NodeProcesses, rss_mb, StatusCache  # noqa
 from deep_learch_ros.planning import plan, PlanningError  # noqa: E402
-from geometry_msgs.msg import PoseStamped  # noqa: E402
 from nav_msgs.msg import OccupancyGrid, Path  # noqa: E402
 from nav_msgs.srv import GetPlan  # noqa: E402
 import numpy as np  # noqa: E402
@@ -62,15 +61,6 @@ class Spinner:
         while not predicate() and time.monotonic() < deadline:
             self.executor.spin_once(timeout_sec=0.05)
         return predicate()
-
-
-def _pose(xy, stamp):
-    pose = PoseStamped()
-    pose.header.frame_id = 'map'
-    pose.header.stamp = stamp
-    pose.pose.position.x, pose.pose.position.y = float(xy[0]), float(xy[1])
-    pose.pose.orientation.w = 1.0
-    return pose
 
 
 def _percentiles(ms):
@@ -100,8 +90,8 @@ def get_plan_load(procs, spin, n_clients, n_requests) -> dict:
     assert spin.until(lambda: status.get('/planner', 'maps') == 1, 30), 'no map'
 
     def request():
-        return GetPlan.Request(start=_pose(rng.uniform(0, 12.8, 2), stamp),
-                               goal=_pose(rng.uniform(0, 12.8, 2), stamp))
+        return GetPlan.Request(start=make_pose(*rng.uniform(0, 12.8, 2), stamp=stamp),
+                               goal=make_pose(*rng.uniform(0, 12.8, 2), stamp=stamp))
 
     def check(req, answer):
         got = np.array([(p.pose.position.x, p.pose.position.y)

@@ -33,7 +33,7 @@ sys.path.insert(0, os.path.join(os.path.dirname(__file__), '..'))
 from common import default_out, write_report  # noqa: E402
 
 from deep_learch_ros.nodes.conversions import (cost_to_values, make_grid,  # noqa: E402
-                                               metres_to_grid, values_to_cost)
+                                               make_pose, metres_to_grid, values_to_cost)
 from deep_learch_ros.nodes.diagnostics import learner_status  # noqa: E402
 from deep_learch_ros.nodes.qos import DEMONSTRATIONS, LATCHED  # noqa: E402
 from deep_learch_ros.nodes.spin import wait_for_future  # noqa: E402
@@ -41,7 +41,6 @@ from deep_learch_ros.planning import plan  # noqa: E402
 from deep_learch_ros.worlds import generate_dataset  # noqa: E402
 from deep_learch_ros.worlds.generate import params_with  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
-from geometry_msgs.msg import PoseStamped  # noqa: E402
 from nav_msgs.msg import OccupancyGrid, Path  # noqa: E402
 from nav_msgs.srv import GetPlan  # noqa: E402
 import numpy as np  # noqa: E402
@@ -50,14 +49,6 @@ from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.time import Time  # noqa: E402
 
 BIN = os.path.dirname(sys.executable)
-
-
-def _pose(x, y):
-    pose = PoseStamped()
-    pose.header.frame_id = 'map'
-    pose.pose.position.x, pose.pose.position.y = float(x), float(y)
-    pose.pose.orientation.w = 1.0
-    return pose
 
 
 def _start(name, *params, log):
@@ -101,8 +92,8 @@ def get_plan_round_trips(n_requests: int, log) -> dict:
         times, core = [], []
         for k in range(n_requests + 20):
             req = GetPlan.Request()
-            req.start = _pose(*rng.uniform(0, 12.8, 2))
-            req.goal = _pose(*rng.uniform(0, 12.8, 2))
+            req.start = make_pose(*rng.uniform(0, 12.8, 2))
+            req.goal = make_pose(*rng.uniform(0, 12.8, 2))
             t0 = time.perf_counter()
             future = client.call_async(req)
             wait_for_future(executor, future, 30)
@@ -181,7 +172,7 @@ def learner_figures(n_demos: int, log) -> dict:
             msg = Path()
             msg.header.frame_id = 'map'
             msg.header.stamp = stamps[data.demo_scene[d]]
-            msg.poses = [_pose(*(0.1 * p)) for p in data.demo(d)]
+            msg.poses = [make_pose(*(0.1 * p)) for p in data.demo(d)]
             msgs.append(msg)
         # (a) idle: min_scenes is out of reach, so it never trains on these.
         idle = _burst(node, diag, demo_pub, msgs, n_demos)

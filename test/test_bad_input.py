@@ -10,7 +10,7 @@ and the learner's training process start once); each case uses fresh stamps.
 import itertools
 import math
 
-from deep_learch_ros.nodes.conversions import make_grid, make_path, stamp_key
+from deep_learch_ros.nodes.conversions import make_grid, make_path, make_pose, stamp_key
 from deep_learch_ros.nodes.demonstrator import Demonstrator
 from deep_learch_ros.nodes.diagnostics import (DEMONSTRATOR_STATUS, LEARNER_STATUS,
                                                PLANNER_STATUS, read_status)
@@ -19,7 +19,6 @@ from deep_learch_ros.nodes.planner import PlannerNode
 from deep_learch_ros.nodes.qos import DEMONSTRATIONS, EVERY_SCENE
 from deep_learch_ros.planning import plan
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import OccupancyGrid, Path
 from nav_msgs.srv import GetPlan
 import numpy as np
@@ -214,20 +213,10 @@ def test_learner_holds_then_drops_a_demonstration_for_an_unknown_scene(world):
     assert graph.spin_until(lambda: learner.trainer_counts['demonstrations'] == demos + 1)
 
 
-def _pose(xy, frame='map', stamp=None):
-    pose = PoseStamped()
-    pose.header.frame_id = frame
-    if stamp is not None:
-        pose.header.stamp = stamp
-    pose.pose.position.x, pose.pose.position.y = float(xy[0]), float(xy[1])
-    pose.pose.orientation.w = 1.0
-    return pose
-
-
 def _request(start, goal, stamp=None, tolerance=0.0, frame='map'):
     req = GetPlan.Request()
-    req.start = _pose(start, frame, stamp)
-    req.goal = _pose(goal, 'map', stamp)
+    req.start = make_pose(*start, frame, stamp)
+    req.goal = make_pose(*goal, 'map', stamp)
     req.tolerance = tolerance
     return req
 

@@ -9,12 +9,11 @@ memory stays within the caps.
 import time
 
 from deep_learch_ros.nodes.conversions import (cost_to_values, make_grid, make_path,
-                                               metres_to_grid, values_to_cost)
+                                               make_pose, metres_to_grid, values_to_cost)
 from deep_learch_ros.nodes.learner import SceneBuffer
 from deep_learch_ros.nodes.qos import DEMONSTRATIONS, LATCHED, SERVICE_QUEUE
 from deep_learch_ros.nodes.scripting import cpu_seconds, NodeProcesses, rss_mb, StatusCache
 from deep_learch_ros.planning import plan, PlanningError
-from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import OccupancyGrid, Path as PathMsg
 from nav_msgs.srv import GetPlan
 import numpy as np
@@ -65,15 +64,6 @@ def test_scene_buffer_caps_hold_and_every_demonstration_is_accounted_for():
     assert buf.counts['dropped_overflow'] > 0 and buf.counts['dropped_unknown_scene'] > 0
 
 
-def _pose(xy, stamp):
-    pose = PoseStamped()
-    pose.header.frame_id = 'map'
-    pose.header.stamp = stamp
-    pose.pose.position.x, pose.pose.position.y = float(xy[0]), float(xy[1])
-    pose.pose.orientation.w = 1.0
-    return pose
-
-
 def test_get_plan_burst_from_several_clients_is_answered_whole_and_right(setup):
     """4 clients x 50 requests sent at once (200 waiting): each answer is the core's plan."""
     graph, procs = setup
@@ -97,8 +87,8 @@ def test_get_plan_burst_from_several_clients_is_answered_whole_and_right(setup):
     sent = []
     for client in clients:
         for _ in range(50):
-            req = GetPlan.Request(start=_pose(rng.uniform(0, 6.4, 2), stamp),
-                                  goal=_pose(rng.uniform(0, 6.4, 2), stamp))
+            req = GetPlan.Request(start=make_pose(*rng.uniform(0, 6.4, 2), stamp=stamp),
+                                  goal=make_pose(*rng.uniform(0, 6.4, 2), stamp=stamp))
             sent.append((req, client.call_async(req)))
     assert graph.spin_until(lambda: all(f.done() for _, f in sent), 120), \
         f'{sum(f.done() for _, f in sent)} of {len(sent)} answered'

@@ -5,15 +5,14 @@ import signal
 import subprocess
 import sys
 
-from deep_learch_ros.nodes.conversions import (cost_to_values, make_grid, path_points,
-                                               values_to_cost)
+from deep_learch_ros.nodes.conversions import (cost_to_values, make_grid, make_pose,
+                                               path_points, values_to_cost)
 from deep_learch_ros.nodes.planner import PlannerNode
 from deep_learch_ros.nodes.qos import LATCHED
 from deep_learch_ros.nodes.world_publisher import WorldPublisher
 from deep_learch_ros.planning import plan
 from deep_learch_ros.worlds import make_scene
 from deep_learch_ros.worlds.generate import params_with, scene_streams
-from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import OccupancyGrid
 from nav_msgs.srv import GetPlan
 import numpy as np
@@ -34,17 +33,6 @@ def graph():
     g = RosGraph()
     yield g
     g.close()
-
-
-def _pose(x, y, frame='map', stamp=None):
-    pose = PoseStamped()
-    pose.header.frame_id = frame
-    if stamp is not None:
-        pose.header.stamp = stamp
-    pose.pose.position.x = float(x)
-    pose.pose.position.y = float(y)
-    pose.pose.orientation.w = 1.0
-    return pose
 
 
 def _request(start, goal, tolerance=0.0):
@@ -83,8 +71,8 @@ def test_planner_answers_like_the_core_planner_on_a_latched_map(graph, cost_valu
                 and np.isfinite(cost[int(goal[1]), int(goal[0])])):
             continue
         expected = plan(cost, start, goal)
-        answer = graph.call(client, _request(_pose(*_to_metres(*start)),
-                                             _pose(*_to_metres(*goal))))
+        answer = graph.call(client, _request(make_pose(*_to_metres(*start)),
+                                             make_pose(*_to_metres(*goal))))
         got = path_points(answer.plan)
         np.testing.assert_allclose(got, ORIGIN + RESOLUTION * expected.path, atol=1e-9)
         assert answer.plan.header.frame_id == 'map'
@@ -95,17 +83,17 @@ def test_planner_refuses_what_it_cannot_answer_and_keeps_going(graph, cost_value
     client_node = graph.add(Node('client', context=graph.context))
     planner = graph.add(PlannerNode(context=graph.context))
     client = client_node.create_client(GetPlan, 'get_plan')
-    ok_start, ok_goal = _pose(*_to_metres(1, 1)), _pose(*_to_metres(20, 18))
+    ok_start, ok_goal = make_pose(*_to_metres(1, 1)), make_pose(*_to_metres(20, 18))
     assert graph.call(client, _request(ok_start, ok_goal)).plan.poses == []   # no map yet
     pub = client_node.create_publisher(OccupancyGrid, 'learned_costmap', LATCHED)
     stamp = Time(seconds=7).to_msg()
     pub.publish(make_grid(cost_values, RESOLUTION, ORIGIN, 'map', stamp))
     assert graph.spin_until(lambda: planner.counts['maps'] == 1)
     bad = [
-        _request(_pose(*_to_metres(-5, 1)), ok_goal),                   # off the map
-        _request(ok_start, _pose(*_to_metres(10.5, 10.5))),             # in the wall
-        _request(_pose(*_to_metres(1, 1), frame='odom'), ok_goal),      # another frame
-        _request(_pose(*_to_metres(1, 1), stamp=Time(seconds=8).to_msg()), ok_goal),
+        _request(make_pose(*_to_metres(-5, 1)), ok_goal),                   # off the map
+        _request(ok_start, make_pose(*_to_metres(10.5, 10.5))),             # in the wall
+        _request(make_pose(*_to_metres(1, 1), 'odom'), ok_goal),      # another frame
+        _request(make_pose(*_to_metres(1, 1), stamp=Time(seconds=8).to_msg()), ok_goal),
         _request(ok_start, ok_goal, tolerance=-1.0),
         _request(ok_start, ok_goal, tolerance=float('nan')),
     ]
@@ -113,7 +101,7 @@ def test_planner_refuses_what_it_cannot_answer_and_keeps_going(graph, cost_value
         assert graph.call(client, req).plan.poses == []
     assert planner.counts['refused'] == 7
     # A stamped request for the cached map, and a plain one, are answered.
-    stamped = _request(_pose(*_to_metres(1, 1), stamp=stamp), ok_goal)
+    stamped = _request(make_pose(*_to_metres(1, 1), stamp=stamp), ok_goal)
     assert len(graph.call(client, stamped).plan.poses) > 1
     assert len(graph.call(client, _request(ok_start, ok_goal)).plan.poses) > 1
     result = planner.set_parameters([Parameter('cache_size', value=0)])

@@ -111,6 +111,17 @@ def grid_to_metres(info, points: np.ndarray) -> np.ndarray:
     return origin + info.resolution * np.asarray(points, dtype=np.float64)
 
 
+def make_pose(x: float, y: float, frame_id: str = 'map', stamp: Time = None) -> PoseStamped:
+    """Return a PoseStamped at (x, y) metres in ``frame_id``, facing +x (a GetPlan end)."""
+    pose = PoseStamped()
+    pose.header.frame_id = frame_id
+    if stamp is not None:
+        pose.header.stamp = stamp
+    pose.pose.position.x, pose.pose.position.y = float(x), float(y)
+    pose.pose.orientation.w = 1.0
+    return pose
+
+
 def make_path(points_m: np.ndarray, frame_id: str, stamp: Time) -> Path:
     """Return a nav_msgs/Path through points [n, 2] in metres, poses facing along it."""
     msg = Path()

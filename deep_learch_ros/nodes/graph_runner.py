@@ -20,7 +20,6 @@ import sys
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import OccupancyGrid, Path
 from nav_msgs.srv import GetPlan
 import numpy as np
@@ -28,7 +27,7 @@ import rclpy
 from rclpy.node import Node
 from std_srvs.srv import Trigger
 
-from .conversions import grid_values, path_points, stamp_key, values_to_cost
+from .conversions import grid_values, make_pose, path_points, stamp_key, values_to_cost
 from .diagnostics import learner_status
 from .qos import DEMONSTRATIONS, LATCHED
 
@@ -115,15 +114,6 @@ def stop_graph(procs, timeout=60.0):
     return codes
 
 
-def _pose(point, frame, stamp):
-    pose = PoseStamped()
-    pose.header.frame_id = frame
-    pose.header.stamp = stamp
-    pose.pose.position.x, pose.pose.position.y = float(point[0]), float(point[1])
-    pose.pose.orientation.w = 1.0
-    return pose
-
-
 def report(watcher, out_dir, timeout):
     """Hold out one new scene, plan on its learned cost, draw it; return the metrics."""
     from ..planning import path_cost
@@ -142,8 +132,8 @@ def report(watcher, out_dir, timeout):
     demo = watcher.demos[key][0]
     points = path_points(demo)
     req = GetPlan.Request()
-    req.start = _pose(points[0], occupancy.header.frame_id, info.map_load_time)
-    req.goal = _pose(points[-1], occupancy.header.frame_id, info.map_load_time)
+    req.start = make_pose(*points[0], occupancy.header.frame_id, info.map_load_time)
+    req.goal = make_pose(*points[-1], occupancy.header.frame_id, info.map_load_time)
     assert watcher.get_plan.wait_for_service(timeout_sec=timeout), 'no /get_plan service'
     future = watcher.get_plan.call_async(req)
     assert spin_until(watcher, future.done, timeout), 'the planner did not answer'
