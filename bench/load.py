@@ -35,6 +35,7 @@ from deep_learch_ros.nodes.conversions import (cost_to_values, make_grid, make_p
                                                make_pose, metres_to_grid, values_to_cost)
 from deep_learch_ros.nodes.qos import DEMONSTRATIONS, LATCHED, SERVICE_QUEUE  # noqa: E402
 from deep_learch_ros.nodes.scripting import NodeProcesses, rss_mb, StatusCache  # noqa
+from deep_learch_ros.nodes.spin import spin_until  # noqa: E402
 from deep_learch_ros.planning import plan, PlanningError  # noqa: E402
 from nav_msgs.msg import OccupancyGrid, Path  # noqa: E402
 from nav_msgs.srv import GetPlan  # noqa: E402
@@ -57,10 +58,7 @@ class Spinner:
         return node
 
     def until(self, predicate, timeout):
-        deadline = time.monotonic() + timeout
-        while not predicate() and time.monotonic() < deadline:
-            self.executor.spin_once(timeout_sec=0.05)
-        return predicate()
+        return spin_until(self.executor, predicate, timeout)
 
 
 def _percentiles(ms):

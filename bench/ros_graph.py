@@ -34,13 +34,12 @@ from common import default_out, write_report  # noqa: E402
 
 from deep_learch_ros.nodes.conversions import (cost_to_values, make_grid,  # noqa: E402
                                                make_pose, metres_to_grid, values_to_cost)
-from deep_learch_ros.nodes.diagnostics import learner_status  # noqa: E402
 from deep_learch_ros.nodes.qos import DEMONSTRATIONS, LATCHED  # noqa: E402
-from deep_learch_ros.nodes.spin import wait_for_future  # noqa: E402
+from deep_learch_ros.nodes.scripting import StatusCache  # noqa: E402
+from deep_learch_ros.nodes.spin import spin_until  # noqa: E402
 from deep_learch_ros.planning import plan  # noqa: E402
 from deep_learch_ros.worlds import generate_dataset  # noqa: E402
 from deep_learch_ros.worlds.generate import params_with  # noqa: E402
-from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from nav_msgs.msg import OccupancyGrid, Path  # noqa: E402
 from nav_msgs.srv import GetPlan  # noqa: E402
 import numpy as np  # noqa: E402
@@ -96,7 +95,7 @@ def get_plan_round_trips(n_requests: int, log) -> dict:
             req.goal = make_pose(*rng.uniform(0, 12.8, 2))
             t0 = time.perf_counter()
             future = client.call_async(req)
-            wait_for_future(executor, future, 30)
+            spin_until(executor, future.done, 30)
             dt = time.perf_counter() - t0
             if future.result() is None or len(future.result().plan.poses) < 2:
                 continue                  # the planner has not got the map yet
@@ -118,32 +117,20 @@ def get_plan_round_trips(n_requests: int, log) -> dict:
             'core_plan_p50_ms': statistics.median(core)}
 
 
-class Diagnostics:
-    """The learner's latest /diagnostics values, as numbers."""
+def _burst(node, value, pub, msgs, n, timeout=180):
+    """
+    Publish ``n`` demonstrations at once; return (received, publish s, ingest s).
 
-    def __init__(self, node):
-        self.values = {}
-        node.create_subscription(DiagnosticArray, '/diagnostics', self._on, 10)
-
-    def _on(self, msg):
-        values = learner_status(msg)
-        if values is not None:
-            self.values = dict(values, training=values['state'] == 'training')
-
-    def get(self, key, default=0.0):
-        return self.values.get(key, default)
-
-
-def _burst(node, diag, pub, msgs, n, timeout=180):
-    """Publish ``n`` demonstrations at once; return (received, publish s, ingest s)."""
-    before = diag.get('received')
+    ``value(key)`` is the learner's latest /diagnostics value ``key``.
+    """
+    before = value('received')
     t0 = time.perf_counter()
     for k in range(n):
         pub.publish(msgs[k % len(msgs)])
     sent_s = time.perf_counter() - t0
-    _spin_until(node, lambda: diag.get('received') - before >= n, timeout)
+    _spin_until(node, lambda: value('received') - before >= n, timeout)
     # The count arrives with the next diagnostics (once a second): take the time it says.
-    return diag.get('received') - before, sent_s, time.perf_counter() - t0
+    return value('received') - before, sent_s, time.perf_counter() - t0
 
 
 def learner_figures(n_demos: int, log) -> dict:
@@ -155,7 +142,10 @@ def learner_figures(n_demos: int, log) -> dict:
                      f'checkpoint:={tmp}/learner.pt', log=log)
     node = rclpy.create_node('bench_source')
     try:
-        diag = Diagnostics(node)
+        status = StatusCache(node)
+
+        def value(key):
+            return status.get('/learner', key, 0.0)
         occ_pub = node.create_publisher(OccupancyGrid, 'occupancy', LATCHED)
         demo_pub = node.create_publisher(Path, 'demonstrations', DEMONSTRATIONS)
         arrivals = []
@@ -166,7 +156,7 @@ def learner_figures(n_demos: int, log) -> dict:
         for k in range(data.n_scenes):
             stamps.append(Time(seconds=10 + k).to_msg())
             occ_pub.publish(make_grid(data.occupancy[k], 0.1, (0.0, 0.0), 'map', stamps[-1]))
-            _spin_until(node, lambda: diag.get('scenes') > k, 5)
+            _spin_until(node, lambda: value('scenes') > k, 5)
         msgs = []
         for d in range(data.n_demos):          # the data set's demonstrations, in metres
             msg = Path()
@@ -175,22 +165,22 @@ def learner_figures(n_demos: int, log) -> dict:
             msg.poses = [make_pose(*(0.1 * p)) for p in data.demo(d)]
             msgs.append(msg)
         # (a) idle: min_scenes is out of reach, so it never trains on these.
-        idle = _burst(node, diag, demo_pub, msgs, n_demos)
+        idle = _burst(node, value, demo_pub, msgs, n_demos)
         _stop(learner)                 # checkpoint path set: its journal keeps the input
         learner = _start('learner', 'width:=16', 'inner_steps:=100', 'min_scenes:=20',
                          f'max_pending:={n_demos}', f'max_demos_per_scene:={2 * n_demos}',
                          f'checkpoint:={tmp}/learner.pt', log=log)
-        assert _spin_until(node, lambda: diag.get('iteration') >= 1, 300), 'never trained'
-        busy = _burst(node, diag, demo_pub, msgs, n_demos)
-        training_during = bool(diag.get('training'))
-        latencies, seen = [], diag.get('iteration')
+        assert _spin_until(node, lambda: value('iteration') >= 1, 300), 'never trained'
+        busy = _burst(node, value, demo_pub, msgs, n_demos)
+        training_during = status.get('/learner', 'state', '') == 'training'
+        latencies, seen = [], value('iteration')
         deadline = time.monotonic() + 300
         while len(latencies) < 3 and time.monotonic() < deadline:
             rclpy.spin_once(node, timeout_sec=0.01)
-            finished = diag.get('iteration_finished_unix')
-            if diag.get('iteration') > seen and arrivals and arrivals[-1] >= finished:
+            finished = value('iteration_finished_unix')
+            if value('iteration') > seen and arrivals and arrivals[-1] >= finished:
                 latencies.append((arrivals[-1] - finished) * 1e3)
-                seen = diag.get('iteration')
+                seen = value('iteration')
     finally:
         node.destroy_node()
         _stop(learner)

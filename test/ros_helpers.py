@@ -2,8 +2,8 @@
 
 import itertools
 import os
-import time
 
+from deep_learch_ros.nodes.spin import spin_until
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import MultiThreadedExecutor
@@ -35,12 +35,7 @@ class RosGraph:
 
     def spin_until(self, predicate, timeout: float = 10.0) -> bool:
         """Spin until ``predicate()`` is true or ``timeout`` seconds pass; return it."""
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if predicate():
-                return True
-            self.executor.spin_once(timeout_sec=0.05)
-        return bool(predicate())
+        return spin_until(self.executor, predicate, timeout)
 
     def call(self, client, request, timeout: float = 10.0):
         """Call a service and spin until its answer; returns the response."""

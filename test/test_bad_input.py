@@ -12,13 +12,11 @@ import math
 
 from deep_learch_ros.nodes.conversions import make_grid, make_path, make_pose, stamp_key
 from deep_learch_ros.nodes.demonstrator import Demonstrator
-from deep_learch_ros.nodes.diagnostics import (DEMONSTRATOR_STATUS, LEARNER_STATUS,
-                                               PLANNER_STATUS, read_status)
 from deep_learch_ros.nodes.learner import LearnerNode
 from deep_learch_ros.nodes.planner import PlannerNode
 from deep_learch_ros.nodes.qos import DEMONSTRATIONS, EVERY_SCENE
+from deep_learch_ros.nodes.scripting import StatusCache
 from deep_learch_ros.planning import plan
-from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import OccupancyGrid, Path
 from nav_msgs.srv import GetPlan
 import numpy as np
@@ -60,14 +58,7 @@ class Probe:
                      for t in ('occupancy', 'true_cost', 'rb_map')}
         self.demos = self.node.create_publisher(Path, 'demonstrations', DEMONSTRATIONS)
         self.get_plan = self.node.create_client(GetPlan, 'get_plan')
-        self.status = {}
-        self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag, 50)
-
-    def _on_diag(self, msg):
-        for name in (LEARNER_STATUS, PLANNER_STATUS, DEMONSTRATOR_STATUS):
-            values = read_status(msg, name)
-            if values is not None:
-                self.status[name] = values
+        self.status = StatusCache(self.node)
 
 
 @pytest.fixture(scope='module')
@@ -273,18 +264,17 @@ def test_a_request_before_any_cost_map_is_refused_and_counted():
 def test_every_refusal_is_in_diagnostics(world):
     """What the cases above counted reaches /diagnostics, node by node."""
     graph, probe, planner, learner, demonstrator = world
-    checks = [(PLANNER_STATUS, planner.counts, ('bad_maps', 'refused_planning',
-                                                'refused_tolerance', 'refused_frame')),
-              (DEMONSTRATOR_STATUS, demonstrator.counts, ('bad_maps',)),
-              (LEARNER_STATUS, {**learner.trainer_counts, **learner.buffer.counts},
+    checks = [('/planner', planner.counts, ('bad_maps', 'refused_planning',
+                                            'refused_tolerance', 'refused_frame')),
+              ('/demonstrator', demonstrator.counts, ('bad_maps',)),
+              ('/learner', {**learner.trainer_counts, **learner.buffer.counts},
                ('refused_maps', 'refused_obstacle', 'refused_frame'))]
 
     def published():
-        return all(name in probe.status and all(probe.status[name][k] == counts[k]
-                                                for k in keys)
-                   for name, counts, keys in checks)
-    assert graph.spin_until(published, 5), probe.status
-    assert probe.status[LEARNER_STATUS]['state'].startswith('waiting for scenes')
+        return all(probe.status.get(node, key) == counts[key]
+                   for node, counts, keys in checks for key in keys)
+    assert graph.spin_until(published, 5), probe.status.by_node
+    assert probe.status.get('/learner', 'state').startswith('waiting for scenes')
 
 
 @pytest.mark.parametrize('kind', ['fully_observable', 'lidar', 'moving_object'])

@@ -9,10 +9,10 @@ import sys
 from deep_learch_ros.learning.checkpoint import load_checkpoint
 from deep_learch_ros.nodes.conversions import make_grid, make_path
 from deep_learch_ros.nodes.demonstrator import Demonstrator
-from deep_learch_ros.nodes.diagnostics import learner_status
 from deep_learch_ros.nodes.learner import LearnerNode
 from deep_learch_ros.nodes.planner import PlannerNode
 from deep_learch_ros.nodes.qos import DEMONSTRATIONS, LATCHED
+from deep_learch_ros.nodes.scripting import StatusCache
 from deep_learch_ros.nodes.world_publisher import WorldPublisher
 from deep_learch_ros.planning import path_cost
 from deep_learch_ros.worlds import generate_dataset
@@ -215,20 +215,6 @@ def test_learner_process_checkpoints_on_sigint_and_resumes(tmp_path):
     assert b'resuming from' in learner.stdout.read()
 
 
-class _LearnerDiagnostics:
-    """The latest /diagnostics values of the learner, as numbers."""
-
-    def __init__(self, node):
-        self.values = {}
-        node.create_subscription(DiagnosticArray, '/diagnostics', self._on, 10)
-
-    def _on(self, msg):
-        self.values = learner_status(msg) or self.values
-
-    def __getitem__(self, key):
-        return self.values.get(key, -1)
-
-
 def test_learner_killed_mid_iteration_comes_back_with_all_its_input(tmp_path):
     env = ros_env()
     graph = RosGraph(domain_id=int(env['ROS_DOMAIN_ID']))
@@ -241,7 +227,7 @@ def test_learner_killed_mid_iteration_comes_back_with_all_its_input(tmp_path):
     learner = start()
     try:
         node = graph.add(Node('source', context=graph.context))
-        diag = _LearnerDiagnostics(node)
+        status = StatusCache(node)
         occ_pub = node.create_publisher(OccupancyGrid, 'occupancy', LATCHED)
         demo_pub = node.create_publisher(PathMsg, 'demonstrations', DEMONSTRATIONS)
         assert graph.spin_until(lambda: demo_pub.get_subscription_count() > 0, 90)
@@ -249,25 +235,26 @@ def test_learner_killed_mid_iteration_comes_back_with_all_its_input(tmp_path):
         for k in range(data.n_scenes):
             occ_pub.publish(make_grid(data.occupancy[k], 0.1, (0.0, 0.0), 'map',
                                       Time(seconds=100 + k).to_msg()))
-            assert graph.spin_until(lambda: diag['scenes'] == k + 1, 20)
+            assert graph.spin_until(lambda: status.get('/learner', 'scenes') == k + 1, 20)
         for d in range(data.n_demos):
             demo_pub.publish(make_path(0.1 * data.demo(d), 'map',
                                        Time(seconds=100 + int(data.demo_scene[d])).to_msg()))
-        assert graph.spin_until(lambda: diag['iteration'] >= 2, 120), diag.values
-        assert diag['received'] == data.n_demos
+        assert graph.spin_until(lambda: status.get('/learner', 'iteration') >= 2, 120), \
+            status.by_node
+        assert status.get('/learner', 'received') == data.n_demos
         os.killpg(learner.pid, signal.SIGKILL)       # the training process with it
         learner.wait(timeout=30)
-        seen = diag['iteration']
-        diag.values = {}
+        seen = status.get('/learner', 'iteration')
+        status.by_node.clear()
         # Nothing is sent again: the restarted learner has it all from its journal, and
         # its checkpoint (written after every iteration) is at most one iteration behind.
         learner = start()
-        assert graph.spin_until(lambda: diag['scenes'] >= 0, 90)
-        assert diag['scenes'] == data.n_scenes
-        assert diag['received'] == data.n_demos
-        assert diag['iteration'] >= seen
-        assert graph.spin_until(lambda: diag['iteration'] > seen, 120)
-        assert diag['demonstrations'] == data.n_demos
+        assert graph.spin_until(lambda: status.get('/learner', 'scenes') >= 0, 90)
+        assert status.get('/learner', 'scenes') == data.n_scenes
+        assert status.get('/learner', 'received') == data.n_demos
+        assert status.get('/learner', 'iteration') >= seen
+        assert graph.spin_until(lambda: status.get('/learner', 'iteration') > seen, 120)
+        assert status.get('/learner', 'demonstrations') == data.n_demos
     finally:
         if learner.poll() is None:
             os.killpg(learner.pid, signal.SIGINT)

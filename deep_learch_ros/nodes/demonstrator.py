@@ -78,11 +78,16 @@ class Demonstrator(Node):
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.create_timer(1.0, self._publish_diagnostics)
 
+    def _listeners(self):
+        """Return (matched subscriptions on demonstrations, whether that is enough)."""
+        count = self._pub.get_subscription_count()
+        return count, count >= self.get_parameter('min_subscribers').value
+
     def _publish_diagnostics(self):
         ready = self._client.service_is_ready()
-        listeners = self._pub.get_subscription_count()
         state = 'working' if ready else f'waiting for {self._client.srv_name}'
-        if listeners < self.get_parameter('min_subscribers').value:
+        listeners, heard = self._listeners()
+        if not heard:
             ready, state = False, f'waiting for subscribers ({listeners} matched)'
         self._diag_pub.publish(make_status(self, DEMONSTRATOR_STATUS, ready, state, {
             'queued': len(self._queue), 'in_flight': len(self._in_flight), **self.counts}))
@@ -147,8 +152,8 @@ class Demonstrator(Node):
                 self._queue.appendleft(item)
         if not self._queue or now < self._next_try:
             return
-        listeners = self._pub.get_subscription_count()
-        if listeners < self.get_parameter('min_subscribers').value:
+        listeners, heard = self._listeners()
+        if not heard:
             # Demonstrations are volatile: hold the requests until the learner (and
             # whoever else must hear them) is matched, rather than publish to no one.
             self.get_logger().info(

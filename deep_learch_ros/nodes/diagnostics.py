@@ -30,19 +30,26 @@ def make_status(node, name: str, ok: bool, message: str, values: dict) -> Diagno
     return msg
 
 
+def status_values(status: DiagnosticStatus) -> dict:
+    """
+    Return a status's values as floats (counts, iteration, validation loss).
+
+    The status message (``'training'``, ``'waiting for scenes ...'``) is under ``'state'``.
+    """
+    values = {kv.key: float(kv.value) for kv in status.values}
+    values['state'] = status.message
+    return values
+
+
 def read_status(msg: DiagnosticArray, name: str, hardware_id: str = None):
     """
-    Return the values of status ``name`` in a /diagnostics message, or None if absent.
+    Return the :func:`status_values` of status ``name`` in a message, or None if absent.
 
-    Every value is a float (counts, iteration, validation loss); the status message
-    (``'training'``, ``'waiting for scenes ...'``) is under ``'state'``. With
-    ``hardware_id``, only the status of that node (two planners share a name).
+    With ``hardware_id``, only the status of that node (two planners share a name).
     """
     for status in msg.status:
         if status.name == name and hardware_id in (None, status.hardware_id):
-            values = {kv.key: float(kv.value) for kv in status.values}
-            values['state'] = status.message
-            return values
+            return status_values(status)
     return None
 
 

@@ -28,6 +28,6 @@ EVERY_SCENE = QoSProfile(depth=50, history=HistoryPolicy.KEEP_LAST,
 #: took them (test_load); with keep-last 1,000 a burst of 1,600 never got all its
 #: answers. Keep-all holds them, the writers wait instead (bench/load.py). A client that
 #: sends many at once needs it for its answers too: pass this profile to create_client.
-SERVICE_QUEUE = QoSProfile(depth=1000, history=HistoryPolicy.KEEP_ALL,
+SERVICE_QUEUE = QoSProfile(history=HistoryPolicy.KEEP_ALL,
                            reliability=ReliabilityPolicy.RELIABLE,
                            durability=DurabilityPolicy.VOLATILE)

@@ -15,7 +15,7 @@ import sys
 
 from diagnostic_msgs.msg import DiagnosticArray
 
-from .diagnostics import read_status
+from .diagnostics import status_values
 
 
 def rss_mb(pid: int, children: bool = True) -> float:
@@ -105,8 +105,7 @@ class StatusCache:
     def _on(self, msg: DiagnosticArray):
         for status in msg.status:
             if status.name.startswith('deep_learch_ros: '):
-                self.by_node[status.hardware_id] = read_status(msg, status.name,
-                                                               status.hardware_id)
+                self.by_node[status.hardware_id] = status_values(status)
 
     def get(self, node: str, key: str, default: float = -1.0):
         """Return value ``key`` of node ``node`` (fully qualified name), or ``default``."""

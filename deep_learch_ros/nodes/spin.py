@@ -90,20 +90,21 @@ def run_node(make_node, args=None, before_destroy=None, fatal=(ValueError,)) -> 
         stop.restore()
 
 
-def wait_for_future(executor, future, timeout_sec: float) -> bool:
+def spin_until(executor, predicate, timeout_sec: float, poll_s: float = 0.05) -> bool:
     """
-    Spin ``executor`` until ``future`` is done or ``timeout_sec`` pass; return whether done.
+    Spin ``executor`` until ``predicate()`` or ``timeout_sec`` pass; return ``predicate()``.
 
-    Use this, not ``Executor.spin_until_future_complete``, from a script that calls a
-    service many times on one executor: in this rclpy (Jazzy) every spin of that method
-    adds a done callback to the future, each becomes a task that wakes the executor
-    once, and the wake-ups pile up from call to call (ros2/rclpy#1702). Measured here:
-    509 spins per GetPlan call over 300 calls, an empty call's round trip 4.6 ms.
+    To wait for a service's answer, ``spin_until(executor, future.done, t)``, not
+    ``Executor.spin_until_future_complete``, from a script that calls a service many
+    times on one executor: in this rclpy (Jazzy) every spin of that method adds a done
+    callback to the future, each becomes a task that wakes the executor once, and the
+    wake-ups pile up from call to call (ros2/rclpy#1702). Measured here: 509 spins per
+    GetPlan call over 300 calls, an empty call's round trip 4.6 ms (0.57 ms this way).
     """
     deadline = time.monotonic() + timeout_sec
-    while not future.done():
+    while not predicate():
         left = deadline - time.monotonic()
         if left <= 0:
-            return False
-        executor.spin_once(timeout_sec=min(left, POLL_S))
+            return bool(predicate())
+        executor.spin_once(timeout_sec=min(left, poll_s))
     return True

@@ -29,6 +29,7 @@ node's end of the pipe closes.
 """
 
 from dataclasses import asdict, dataclass
+from functools import cached_property
 import os
 import signal
 import time
@@ -45,6 +46,12 @@ class SceneRecord:
     resolution: float
     origin: tuple              # (x, y) of the grid's corner in metres
     frame_id: str
+
+    @cached_property
+    def obstacle_cost(self) -> np.ndarray:
+        """Return [H, W]: inf on occupied cells, 1 elsewhere (computed once per scene)."""
+        from ..worlds.occupancy import OCCUPIED
+        return np.where(self.values == OCCUPIED, np.inf, 1.0)
 
 
 #: Why a demonstration is refused, each counted as ``refused_<why>``.
@@ -65,7 +72,6 @@ def decode_demonstration(data: bytes, scene: SceneRecord):
     from rclpy.serialization import deserialize_message
     from .conversions import path_points
     from ..planning import path_cost
-    from ..worlds.occupancy import OCCUPIED
     try:
         msg = deserialize_message(data, Path)
     except Exception:             # whatever the bytes: refused, counted by the caller
@@ -84,7 +90,7 @@ def decode_demonstration(data: bytes, scene: SceneRecord):
     h, w = scene.values.shape
     if (grid < 0).any() or (grid[:, 0] > w).any() or (grid[:, 1] > h).any():
         return None, 'off_map'
-    if not np.isfinite(path_cost(np.where(scene.values == OCCUPIED, np.inf, 1.0), grid)):
+    if not np.isfinite(path_cost(scene.obstacle_cost, grid)):
         return None, 'obstacle'
     return grid, None
 
