@@ -48,7 +48,7 @@ import numpy as np
 
 from .errors import (InvalidCostMapError, NoPathError, PointInObstacleError,
                      PointOutsideMapError)
-from .geometry import pad_cost, polyline_cost, segment_cost
+from .geometry import pad_cost, pinched, polyline_cost, segment_cost, validate_cost
 
 SQRT2 = math.sqrt(2.0)
 _SNAP = 1e-9
@@ -258,6 +258,12 @@ def _search_begin(padded, gx, gy, work):
     for j in range(nw):
         closed[j] = True
         closed[(h + 2) * nw + j] = True
+    # Closed corners (a diagonal pair of obstacles) start closed with value inf:
+    # never expanded, never read as finite, so no path passes between the pair.
+    for i in range(1, h):
+        for j in range(1, w):
+            if pinched(padded, i, j):
+                closed[(i + 1) * nw + j + 1] = True
     size = 0
     # Seed the nodes around the goal with the straight segment's exact cost.
     for i in range(max(int(math.ceil(gy - SEED_RADIUS)), 0), min(int(gy + SEED_RADIUS), h) + 1):
@@ -265,7 +271,7 @@ def _search_begin(padded, gx, gy, work):
                        min(int(gx + SEED_RADIUS), w) + 1):
             v = segment_cost(padded, float(j), float(i), gx, gy)
             node = (i + 1) * nw + (j + 1)
-            if v < key[node]:
+            if v < key[node] and not closed[node]:
                 key[node] = v
                 size = _heap_push(heap_keys, heap_items, size, v, node)
     return size
@@ -746,27 +752,6 @@ def _plan_batch(costs, map_index, starts, goals, out, n_points, values, path_cos
 
 
 # ------------------------------------------------------------- the public API
-def validate_cost(cost) -> np.ndarray:
-    """
-    Return ``cost`` as a float64 array [H, W] or [B, H, W], or raise.
-
-    Raises :class:`InvalidCostMapError` unless every entry is positive (finite
-    or ``inf`` for an obstacle).
-    """
-    arr = np.asarray(cost)
-    if arr.dtype.kind not in 'fiu' or arr.ndim not in (2, 3) or min(arr.shape, default=0) < 1:
-        raise InvalidCostMapError(
-            f'a cost map is a non-empty 2D array of numbers, got shape {arr.shape} '
-            f'dtype {arr.dtype}')
-    arr = np.ascontiguousarray(arr, dtype=np.float64)
-    if np.isnan(arr).any():
-        raise InvalidCostMapError('the cost map has NaN entries')
-    if (arr <= 0).any():
-        raise InvalidCostMapError(
-            f'costs must be positive (inf for obstacles); the smallest is {arr.min()}')
-    return arr
-
-
 def _validate_points(points, costs, map_index, name) -> np.ndarray:
     """
     Check points [B, 2] on maps ``costs[map_index]``; return them snapped, float64.
@@ -802,6 +787,14 @@ def _validate_points(points, costs, map_index, name) -> np.ndarray:
     if not free.all():
         k = int(np.flatnonzero(~free)[0])
         raise PointInObstacleError(f'{name} ({pts[k, 0]:g}, {pts[k, 1]:g}) lies in an obstacle')
+    # A corner between two diagonal obstacle cells is closed (see geometry.pinched).
+    on_node = np.flatnonzero((x == fx) & (y == fy) & (fx > 0) & (fx < w) & (fy > 0) & (fy < h))
+    for k in on_node:
+        m, i, j = map_index[k], fy[k], fx[k]
+        if pinched(np.where(np.isinf(costs[m, i - 1:i + 1, j - 1:j + 1]), np.inf, 1.0), 0, 0):
+            raise PointInObstacleError(
+                f'{name} ({pts[k, 0]:g}, {pts[k, 1]:g}) lies on a corner between two '
+                'obstacle cells')
     return pts
 
 

@@ -10,6 +10,11 @@ piece lies in one cell, except a piece running *along* a grid line, which
 borders two cells: moving along the edge between two cells costs the cheaper of
 them (the Field D* convention), and outside the map costs ``inf``.
 
+A diagonal wall is a wall: a corner whose two cells on one diagonal are both
+obstacles (:func:`pinched`) is closed to paths, since a path through it would
+slip between two obstacle cells that touch only at that corner. Every
+rasterised diagonal wall is a staircase of such corners.
+
 The kernels work on a cost map padded with one ring of ``inf`` cells
 (:func:`pad_cost`), so cell ``(r, c)`` is ``padded[r + 1, c + 1]`` and no bounds
 checks are needed for the cells beside the map's border.
@@ -20,7 +25,30 @@ import math
 import numba
 import numpy as np
 
+from .errors import InvalidCostMapError
+
 _EDGE_TOL = 1e-9
+
+
+def validate_cost(cost) -> np.ndarray:
+    """
+    Return ``cost`` as a float64 array [H, W] or [B, H, W], or raise.
+
+    Raises :class:`InvalidCostMapError` unless every entry is positive (finite
+    or ``inf`` for an obstacle).
+    """
+    arr = np.asarray(cost)
+    if arr.dtype.kind not in 'fiu' or arr.ndim not in (2, 3) or min(arr.shape, default=0) < 1:
+        raise InvalidCostMapError(
+            f'a cost map is a non-empty 2D array of numbers, got shape {arr.shape} '
+            f'dtype {arr.dtype}')
+    arr = np.ascontiguousarray(arr, dtype=np.float64)
+    if np.isnan(arr).any():
+        raise InvalidCostMapError('the cost map has NaN entries')
+    if (arr <= 0).any():
+        raise InvalidCostMapError(
+            f'costs must be positive (inf for obstacles); the smallest is {arr.min()}')
+    return arr
 
 
 def pad_cost(cost: np.ndarray) -> np.ndarray:
@@ -29,6 +57,38 @@ def pad_cost(cost: np.ndarray) -> np.ndarray:
     padded = np.full((h + 2, w + 2), np.inf)
     padded[1:-1, 1:-1] = cost
     return padded
+
+
+@numba.njit(cache=True, nogil=True)
+def pinched(padded, i, j):
+    """
+    Whether corner node (i, j) (row, column of corners) is closed to paths.
+
+    Its four cells are padded ``[i, j]``, ``[i, j + 1]``, ``[i + 1, j]`` and
+    ``[i + 1, j + 1]``; it is closed when both cells of one diagonal are
+    obstacles and both of the other are free: two free cells that touch only
+    there. (With three or four obstacle cells no path can cross the corner
+    anyway, and a map corner, three cells of padding, stays open.)
+    """
+    a = padded[i, j] == np.inf
+    b = padded[i, j + 1] == np.inf
+    c = padded[i + 1, j] == np.inf
+    d = padded[i + 1, j + 1] == np.inf
+    return (a and d and not (b or c)) or (b and c and not (a or d))
+
+
+@numba.njit(cache=True, nogil=True)
+def _at_pinched_corner(padded, x, y):
+    """Whether the point (x, y) is a corner node closed by :func:`pinched`."""
+    j = round(x)
+    i = round(y)
+    if abs(x - j) >= _EDGE_TOL or abs(y - i) >= _EDGE_TOL:
+        return False
+    i = int(i)
+    j = int(j)
+    if i < 0 or j < 0 or i > padded.shape[0] - 2 or j > padded.shape[1] - 2:
+        return False
+    return pinched(padded, i, j)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -73,11 +133,14 @@ def segment_cost(padded, x0, y0, x1, y1):
     Integral of cell cost along the segment (x0, y0) -> (x1, y1).
 
     ``padded`` is a cost map from :func:`pad_cost`. Returns ``inf`` if the
-    segment crosses an obstacle cell or leaves the map.
+    segment crosses an obstacle cell, leaves the map or touches a closed
+    corner (:func:`pinched`), its ends included.
     """
     dx = x1 - x0
     dy = y1 - y0
     length = math.sqrt(dx * dx + dy * dy)
+    if _at_pinched_corner(padded, x0, y0) or _at_pinched_corner(padded, x1, y1):
+        return np.inf
     if length == 0.0:
         return 0.0
     tx, stx = _next_crossing(x0, dx)
@@ -86,6 +149,9 @@ def segment_cost(padded, x0, y0, x1, y1):
     total = 0.0
     while t < 1.0:
         t_end = min(tx, ty, 1.0)
+        # A corner can only be met where the segment crosses a grid line.
+        if t_end < 1.0 and _at_pinched_corner(padded, x0 + t_end * dx, y0 + t_end * dy):
+            return np.inf
         if t_end > t:
             tm = 0.5 * (t + t_end)
             r, c, r2, c2 = _piece_cells(x0, y0, dx, dy, x0 + tm * dx, y0 + tm * dy)
@@ -176,9 +242,8 @@ def path_cost(cost: np.ndarray, path) -> float:
 
     Each segment's length inside each cell times that cell's cost; along an
     edge between two cells, the cheaper one. ``inf`` if the path crosses an
-    obstacle cell or leaves the map.
+    obstacle cell, leaves the map or passes a closed corner (:func:`pinched`).
     """
-    from .field_dstar import validate_cost
     return float(polyline_cost(pad_cost(validate_cost(cost)), _as_path(path)))
 
 
@@ -258,7 +323,6 @@ def path_costs(costs: np.ndarray, points: np.ndarray, offsets: np.ndarray,
     ``costs`` [M, H, W]; path b is ``points[offsets[b]:offsets[b + 1]]``; the
     batched form of :func:`path_cost`.
     """
-    from .field_dstar import validate_cost
     costs = validate_cost(costs)
     m, h, w = costs.shape
     padded = np.full((m, h + 2, w + 2), np.inf)

@@ -4,7 +4,8 @@ The 8-connected graph of cell corners, the baseline Field D* is measured against
 Node ``(i, j)`` (row, column of corners; ``(x, y) = (j, i)``) is index
 ``i * (W + 1) + j``. An axis edge costs the cheaper of the two cells beside it,
 a diagonal ``sqrt(2)`` times the cell it crosses; obstacle (``inf``) edges are
-left out. Used by the tests and the benchmark with ``scipy.sparse.csgraph``.
+left out, and so are the edges of a corner closed between two diagonal
+obstacle cells (as in Field D*, :func:`..geometry.pinched`). Used by the tests and the benchmark with ``scipy.sparse.csgraph``.
 """
 
 import numpy as np
@@ -23,6 +24,9 @@ def corner_graph(cost: np.ndarray) -> sp.csr_matrix:
     # Vertical edges (i, j)-(i+1, j): cells (i, j-1) and (i, j).
     vert = np.minimum(padded[1:-1, :-1], padded[1:-1, 1:])
     diag = np.sqrt(2.0) * cost
+    wall = np.isinf(padded)
+    a, b, c, d = wall[:-1, :-1], wall[:-1, 1:], wall[1:, :-1], wall[1:, 1:]
+    closed = ((a & d & ~b & ~c) | (b & c & ~a & ~d)).ravel()
     parts = [
         (node[:, :-1], node[:, 1:], horiz),
         (node[:-1, :], node[1:, :], vert),
@@ -30,10 +34,10 @@ def corner_graph(cost: np.ndarray) -> sp.csr_matrix:
         (node[:-1, 1:], node[1:, :-1], diag),      # (i, j+1)-(i+1, j) crosses cell (i, j)
     ]
     rows, cols, weights = [], [], []
-    for a, b, wgt in parts:
-        keep = np.isfinite(wgt)
-        rows.append(a[keep])
-        cols.append(b[keep])
+    for src, dst, wgt in parts:
+        keep = np.isfinite(wgt) & ~closed[src] & ~closed[dst]
+        rows.append(src[keep])
+        cols.append(dst[keep])
         weights.append(wgt[keep])
     rows = np.concatenate(rows)
     cols = np.concatenate(cols)
