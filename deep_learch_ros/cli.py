@@ -122,19 +122,43 @@ def _inner_steps(text: str) -> list:
 
 
 def _train_config(args):
+    from dataclasses import fields
+
     from .learning.trainer import TrainConfig
+    values = {f.name: getattr(args, f.name) for f in fields(TrainConfig)
+              if getattr(args, f.name) is not None}
+    values.setdefault('split_seed', args.seed)      # one --seed sets both, unless told
     try:
-        return TrainConfig(model=args.model, width=args.width, batch_scenes=args.batch_scenes,
-                           learning_rate=args.lr, proximal=args.proximal,
-                           weight_decay=args.weight_decay, eta=args.eta,
-                           eta_schedule=args.eta_schedule, eta_m=args.eta_m,
-                           exponentiated=not args.linear, margin_scale=args.margin_scale,
-                           margin_sigma=args.margin_sigma,
-                           validation_fraction=args.validation_fraction,
-                           split_seed=args.seed, seed=args.seed,
-                           reset_each_iteration=args.reset_each_iteration)
+        return TrainConfig(**values)
     except ValueError as exc:
         raise CommandError(str(exc))
+
+
+def add_training_flags(parser) -> None:
+    """
+    Add one flag per :class:`TrainConfig` field: ``--inner-steps`` for ``inner_steps``.
+
+    Defaults and help come from the field; a bool is ``--name`` / ``--no-name``.
+    ``--inner-steps`` takes a comma-separated list (one run per K).
+    """
+    from dataclasses import fields, MISSING
+
+    from .learning.trainer import TrainConfig
+    for f in fields(TrainConfig):
+        flag = '--' + f.name.replace('_', '-')
+        default = f.default if f.default is not MISSING else None
+        help_text = f'{f.metadata.get("help", "")} (default {default})'
+        if f.name == 'inner_steps':
+            parser.add_argument(flag, type=_inner_steps, default=[default], help=help_text
+                                + '; comma-separated: one run per K')
+        elif f.name == 'split_seed':
+            parser.add_argument(flag, type=int, default=None, help=f.metadata['help']
+                                + ' (default: --seed)')
+        elif isinstance(default, bool):
+            parser.add_argument(flag, action=argparse.BooleanOptionalAction, default=default,
+                                help=help_text)
+        else:
+            parser.add_argument(flag, type=type(default), default=default, help=help_text)
 
 
 def cmd_train(args) -> int:
@@ -146,6 +170,7 @@ def cmd_train(args) -> int:
     from .learning.networks import GridSizeError
     from .learning.trainer import resolve_device
     dataset = _load_dataset(args.data)
+    inner_steps, args.inner_steps = args.inner_steps, args.inner_steps[0]
     config = _train_config(args)
     if args.iterations < 1:
         raise CommandError('--iterations must be at least 1')
@@ -153,14 +178,14 @@ def cmd_train(args) -> int:
         device = str(resolve_device(args.device))
     except ValueError as exc:
         raise CommandError(str(exc))
-    total = args.iterations * (len(args.inner_steps) + bool(args.baseline))
+    total = args.iterations * (len(inner_steps) + bool(args.baseline))
     bar = tqdm(total=total, desc='LEARCH iterations', unit='it')
 
     def progress(name, row):
         bar.update(1)
         bar.set_postfix(run=name, val_loss=f'{row["val_loss"]:.4f}')
     try:
-        runs = run_experiment(dataset, config, args.inner_steps, args.iterations, args.out,
+        runs = run_experiment(dataset, config, inner_steps, args.iterations, args.out,
                               resume=args.resume, baseline=args.baseline == 'single_step',
                               device=device, progress=progress)
     except (CheckpointError, GridSizeError, FileExistsError, ValueError) as exc:
@@ -190,9 +215,11 @@ def _training_figures(runs, dataset, out, device):
                          os.path.join(out, 'figure1_wall_clock.png'))
     best = max((n for n in runs if n != 'single_step'),
                key=lambda n: runs[n][0].inner_steps, default='single_step')
+    from .learning.costmaps import planning_costs
     costs, val = _held_out_costs(load_checkpoint(checkpoint_path(out, best)), dataset, device)
     shown = list(range(min(3, val.n_scenes)))
-    save_cost_comparison(val.occupancy[shown], val.true_cost[shown], costs[shown],
+    costs = planning_costs(costs[shown], val.occupancy[shown], runs[best][0].lethal_occupied)
+    save_cost_comparison(val.occupancy[shown], val.true_cost[shown], costs,
                          os.path.join(out, 'costmaps.png'),
                          demos=[[val.demo(d) for d in val.demos_of(s)[:4]] for s in shown])
 
@@ -211,7 +238,7 @@ def _held_out_costs(state, dataset, device, scenes='validation'):
 def cmd_evaluate(args) -> int:
     """Print a checkpoint's held-out metrics as a table and JSON."""
     from .learning.checkpoint import CheckpointError, load_checkpoint
-    from .learning.functional_gradient import margin_map
+    from .learning.functional_gradient import margin_maps
     from .learning.metrics import evaluate
     from .learning.trainer import TrainConfig
     dataset = _load_dataset(args.data)
@@ -221,10 +248,8 @@ def cmd_evaluate(args) -> int:
         config = TrainConfig.from_dict(dict(state['config']))
     except CheckpointError as exc:
         raise CommandError(str(exc))
-    shape = held_out.occupancy.shape[1:]
-    margins = np.stack([margin_map(held_out.demo(d), shape, config.margin_scale,
-                                   config.margin_sigma) for d in range(held_out.n_demos)])
-    metrics = evaluate(costs, margins, held_out, config.augmented_floor)
+    margins = margin_maps(held_out, config.margin_scale, config.margin_sigma)
+    metrics = evaluate(costs, margins, held_out, config.augmented_floor, config.lethal_occupied)
     metrics.update({'scenes': held_out.n_scenes, 'demonstrations': held_out.n_demos,
                     'iteration': int(state['iteration']), 'model': config.model})
     for key, value in metrics.items():
@@ -292,33 +317,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--png', required=True)
     p.set_defaults(func=cmd_show)
 
-    from .learning.networks import NETWORKS
     p = sub.add_parser('train', help='train Deep-LEARCH (one run per K) and the baseline')
     p.add_argument('--data', required=True, help='a data set .npz (deep-learch generate)')
-    p.add_argument('--model', default='conv_deconv_linear', choices=NETWORKS)
-    p.add_argument('--inner-steps', type=_inner_steps, default=[100],
-                   help='K, CNN training steps per LEARCH iteration, comma-separated')
     p.add_argument('--iterations', type=int, default=30)
     p.add_argument('--out', required=True, help='folder for checkpoints, CSV and figures')
     p.add_argument('--resume', action='store_true', help='continue runs from checkpoints')
     p.add_argument('--baseline', choices=['single_step'], help='also train the K=1 baseline')
     p.add_argument('--device', default='auto', help='auto (CUDA when present), cpu or cuda')
-    p.add_argument('--width', type=int, default=32, help='channels per layer')
-    p.add_argument('--batch-scenes', type=int, default=32)
-    p.add_argument('--lr', type=float, default=1e-3)
-    p.add_argument('--proximal', type=float, default=1e-3, help='lambda1')
-    p.add_argument('--weight-decay', type=float, default=1e-5, help='lambda2')
-    p.add_argument('--eta', type=float, default=0.1, help='functional gradient step size')
-    p.add_argument('--eta-schedule', default='constant', choices=['constant', 'inverse'])
-    p.add_argument('--eta-m', type=float, default=10.0, help="m of the 'inverse' schedule")
-    p.add_argument('--linear', action='store_true',
-                   help='regress costs, not log-costs (no exponentiated gradient)')
-    p.add_argument('--margin-scale', type=float, default=1.0, help='a of the margin loss')
-    p.add_argument('--margin-sigma', type=float, default=2.0, help='s of the margin loss, cells')
-    p.add_argument('--validation-fraction', type=float, default=0.2)
-    p.add_argument('--reset-each-iteration', action='store_true',
-                   help='re-initialise the CNN every iteration (ablation)')
-    p.add_argument('--seed', type=int, default=0)
+    add_training_flags(p)
     p.set_defaults(func=cmd_train)
 
     p = sub.add_parser('evaluate', help="print a checkpoint's held-out metrics")

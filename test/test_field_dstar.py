@@ -327,7 +327,7 @@ def test_a_search_stopped_early_gives_the_full_search_path(stop_margin):
 
 
 # ------------------------------------------------------- diagonal walls are walls
-WALLS = [dict(direction=d, steep=s, transpose=t) for d in (1, -1) for s in (1, 2)
+WALLS = [{'direction': d, 'steep': s, 'transpose': t} for d in (1, -1) for s in (1, 2)
          for t in (False, True)]
 
 

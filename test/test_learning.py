@@ -9,6 +9,7 @@ import sys
 
 from deep_learch_ros.learning.checkpoint import (CheckpointError, load_checkpoint,
                                                  save_checkpoint)
+from deep_learch_ros.learning.costmaps import with_lethal_occupied
 from deep_learch_ros.learning.functional_gradient import margin_map, regression_targets
 from deep_learch_ros.learning.metrics import path_distances, rank_correlation
 from deep_learch_ros.learning.networks import build_network, GridSizeError, NETWORKS
@@ -97,8 +98,9 @@ def test_projection_lowers_the_masked_loss_and_the_proximal_term_holds_weights()
     data = small_dataset()
     moved = {}
     for proximal in (0.0, 1e4):
+        # Random targets have no symmetry: no augmentation here.
         trainer = LearchTrainer(data, TrainConfig(model='conv_only', width=8, inner_steps=40,
-                                                  proximal=proximal, seed=1))
+                                                  proximal=proximal, seed=1, augment=False))
         costs = trainer.costs(trainer.train.inputs)
         rng = np.random.default_rng(0)
         mask = rng.uniform(size=costs.shape) < 0.3
@@ -114,6 +116,7 @@ def test_projection_lowers_the_masked_loss_and_the_proximal_term_holds_weights()
 
 
 def _ratio_and_success(costs, data):
+    costs = with_lethal_occupied(costs, data.occupancy)
     starts = data.demo_points[data.demo_offsets[:-1]]
     goals = data.demo_points[data.demo_offsets[1:] - 1]
     plans = plan_many(costs, starts, goals, map_index=data.demo_scene)

@@ -116,7 +116,8 @@ def test_learner_trains_publishes_and_pairs_strictly_by_stamp(graph, tmp_path):
     assert graph.spin_until(lambda: learner.iteration >= 2, timeout=120), learner.state
     assert graph.spin_until(lambda: learner.buffer.counts['dropped_unknown_scene'] == 1, 10)
     assert 12345 * 10 ** 9 not in learner.buffer.demos
-    assert graph.spin_until(lambda: 'last' in learned and diagnostics, 10)
+    assert graph.spin_until(lambda: 'last' in learned and any(
+        s.hardware_id == '/learner' for d in diagnostics for s in d.status), 10)
     msg = learned['last']
     newest = max(occupancy)
     ref = occupancy[newest].info
@@ -125,8 +126,13 @@ def test_learner_trains_publishes_and_pairs_strictly_by_stamp(graph, tmp_path):
                                                                       ref.resolution)
     assert msg.header.frame_id == 'map'
     values = np.array(msg.data)
-    assert values.min() >= 0 and values.max() <= 99      # finite costs: never lethal/unknown
-    status = diagnostics[-1].status[0]
+    occupied = np.array(occupancy[newest].data) == 100
+    assert occupied.any()
+    assert (values[occupied] == 100).all()                # known obstacles stay lethal
+    free = values[~occupied]
+    assert free.min() >= 0 and free.max() <= 99          # learned costs: never lethal/unknown
+    # Every node publishes on /diagnostics: read the learner's own status.
+    status = [s for d in diagnostics for s in d.status if s.hardware_id == '/learner'][-1]
     keys = {kv.key: kv.value for kv in status.values}
     assert int(keys['scenes']) == world.scene_index == 5
     assert int(keys['demonstrations']) > 0

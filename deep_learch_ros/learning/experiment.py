@@ -16,8 +16,8 @@ from .trainer import LearchTrainer, TrainConfig
 
 COLUMNS = ('run', 'inner_steps', 'iteration', 'planner_calls', 'wall_seconds', 'plan_seconds',
            'target_seconds', 'projection_seconds', 'eval_seconds', 'train_loss',
-           'regression_loss', 'val_loss', 'cost_ratio', 'success_rate', 'mean_distance',
-           'hausdorff', 'rank_correlation', 'val_planner_calls')
+           'regression_loss', 'val_loss', 'val_loss_scaled', 'cost_ratio', 'success_rate',
+           'mean_distance', 'hausdorff', 'rank_correlation', 'val_planner_calls')
 
 
 def run_name(inner_steps: int, baseline: bool) -> str:

@@ -29,6 +29,15 @@ def margin_map(path: np.ndarray, shape, scale: float, sigma: float) -> np.ndarra
     return (scale * (1.0 - np.exp(-d ** 2 / (2.0 * sigma ** 2)))).astype(np.float32)
 
 
+def margin_maps(dataset, scale: float, sigma: float) -> np.ndarray:
+    """Return the margin loss maps [D, H, W] of every demonstration of ``dataset``."""
+    shape = dataset.occupancy.shape[1:]
+    if dataset.n_demos == 0:
+        return np.empty((0, *shape), dtype=np.float32)
+    return np.stack([margin_map(dataset.demo(d), shape, scale, sigma)
+                     for d in range(dataset.n_demos)])
+
+
 def augmented_costs(costs: np.ndarray, margins: np.ndarray, demo_scene: np.ndarray,
                     floor: float) -> np.ndarray:
     """Return loss-augmented costs [D, H, W]: ``max(c[scene] - l_d, floor)`` per demonstration."""
@@ -59,4 +68,5 @@ def regression_targets(costs: np.ndarray, demo_points, demo_offsets, plan_points
         targets = np.maximum(np.log(costs) + eta * lengths, np.log(floor))
     else:
         targets = np.maximum(costs + eta * lengths, floor)
-    return targets.astype(np.float32), touched
+    # Lethal (inf) cells are never touched by a path; give them a finite 0.
+    return np.where(touched, targets, 0.0).astype(np.float32), touched

@@ -2,10 +2,12 @@
 
 import numpy as np
 
+from .costmaps import planning_costs
 from .functional_gradient import augmented_costs
 from ..planning import plan_many
 from ..planning.field_dstar import OK
 from ..planning.geometry import path_costs
+from ..worlds.occupancy import OCCUPIED
 
 
 def resample(path: np.ndarray, step: float = 0.25) -> np.ndarray:
@@ -58,9 +60,9 @@ def learch_losses(costs, margins, dataset, floor):
     """
     Return per-demonstration LEARCH losses (eq. 1) and the planning batch.
 
-    ``loss_d = C(demo_d) - min_xi (C(xi) - L_d(xi))`` on the learned costs
-    [N, H, W] of ``dataset``'s scenes, the min found by Field D* on the
-    loss-augmented cost ``max(c - l_d, floor)``.
+    ``loss_d = C(demo_d) - min_xi (C(xi) - L_d(xi))`` on the costs [N, H, W]
+    of ``dataset``'s scenes (as planned on: lethal cells ``inf``), the min
+    found by Field D* on the loss-augmented cost ``max(c - l_d, floor)``.
     """
     aug = augmented_costs(costs, margins, dataset.demo_scene, floor)
     starts = dataset.demo_points[dataset.demo_offsets[:-1]]
@@ -70,33 +72,58 @@ def learch_losses(costs, margins, dataset, floor):
     return demo_cost - batch.costs, batch
 
 
-def evaluate(costs: np.ndarray, margins: np.ndarray, dataset, floor: float) -> dict:
+def scale_to_truth(costs: np.ndarray, dataset) -> np.ndarray:
+    """
+    Return ``costs`` [N, H, W] rescaled, scene by scene, to the true cost's mean.
+
+    Each scene's costs are multiplied by one number so that their mean over
+    the cells known free there (true cost finite, not shown occupied) equals
+    the true cost's mean over the same cells. Planning is blind to a scene's
+    cost scale, the LEARCH loss is not (its margin is absolute): the loss of
+    the rescaled costs measures the shape of the cost alone.
+    """
+    out = np.array(costs, dtype=np.float64)
+    free = np.isfinite(dataset.true_cost) & (dataset.occupancy != OCCUPIED) & np.isfinite(out)
+    for s in range(len(out)):
+        f = free[s]
+        if f.any():
+            out[s] *= dataset.true_cost[s][f].mean() / out[s][f].mean()
+    return out
+
+
+def evaluate(costs: np.ndarray, margins: np.ndarray, dataset, floor: float,
+             lethal_occupied: bool = True) -> dict:
     """
     Return held-out metrics of learned costs [N, H, W] on ``dataset`` (its scenes).
 
+    Plans are made on the costs with the occupied cells lethal
+    (``lethal_occupied``, the default; else on the costs as learned).
     ``val_loss``: the LEARCH loss per demonstration and unit demonstrated path
-    length, averaged. Then, planning on the learned cost without loss
-    augmentation: ``cost_ratio`` (true cost of the plan over the
-    demonstration's, mean over successes), ``mean_distance`` and
-    ``hausdorff`` (cells), ``success_rate`` (a path that enters no obstacle),
-    and ``rank_correlation`` of learned and true cost over free cells, mean
-    over scenes. ``planner_calls`` counts the plans made.
+    length, averaged; ``val_loss_scaled`` the same for the costs rescaled by
+    :func:`scale_to_truth` (scale-free; NaN without true costs). Then,
+    planning on the cost without loss augmentation: ``cost_ratio`` (true cost
+    of the plan over the demonstration's, mean over successes),
+    ``mean_distance`` and ``hausdorff`` (cells), ``success_rate`` (a path
+    that breaks no true wall), and ``rank_correlation`` of learned and true
+    cost over the truly free cells, mean over scenes. ``planner_calls`` counts
+    the plans made.
     """
+    nan = float('nan')
     if dataset.n_demos == 0:
-        nan = float('nan')
-        return {'val_loss': nan, 'cost_ratio': nan, 'success_rate': nan,
-                'mean_distance': nan, 'hausdorff': nan, 'rank_correlation': nan,
-                'planner_calls': 0}
-    losses, _ = learch_losses(costs, margins, dataset, floor)
+        return {'val_loss': nan, 'val_loss_scaled': nan, 'cost_ratio': nan,
+                'success_rate': nan, 'mean_distance': nan, 'hausdorff': nan,
+                'rank_correlation': nan, 'planner_calls': 0}
+    plannable = planning_costs(costs, dataset.occupancy, lethal_occupied)
+    losses, _ = learch_losses(plannable, margins, dataset, floor)
     lengths = demo_lengths(dataset.demo_points, dataset.demo_offsets)
     if not dataset.has_true_cost:
-        nan = float('nan')
-        return {'val_loss': float(np.mean(losses / lengths)), 'cost_ratio': nan,
-                'success_rate': nan, 'mean_distance': nan, 'hausdorff': nan,
-                'rank_correlation': nan, 'planner_calls': dataset.n_demos}
+        return {'val_loss': float(np.mean(losses / lengths)), 'val_loss_scaled': nan,
+                'cost_ratio': nan, 'success_rate': nan, 'mean_distance': nan,
+                'hausdorff': nan, 'rank_correlation': nan, 'planner_calls': dataset.n_demos}
+    scaled, _ = learch_losses(scale_to_truth(plannable, dataset), margins, dataset, floor)
     starts = dataset.demo_points[dataset.demo_offsets[:-1]]
     goals = dataset.demo_points[dataset.demo_offsets[1:] - 1]
-    plans = plan_many(costs, starts, goals, map_index=dataset.demo_scene)
+    plans = plan_many(plannable, starts, goals, map_index=dataset.demo_scene)
     true = path_costs(dataset.true_cost, plans.points, plans.offsets, dataset.demo_scene)
     ratios, means, hausdorffs, successes = [], [], [], []
     for d in range(dataset.n_demos):
@@ -115,9 +142,10 @@ def evaluate(costs: np.ndarray, margins: np.ndarray, dataset, floor: float) -> d
         free = np.isfinite(dataset.true_cost[s])
         correlations.append(rank_correlation(costs[s][free], dataset.true_cost[s][free]))
     return {'val_loss': float(np.mean(losses / lengths)),
+            'val_loss_scaled': float(np.mean(scaled / lengths)),
             'cost_ratio': float(np.mean(ratios)) if ratios else float('inf'),
             'success_rate': float(np.mean(successes)),
-            'mean_distance': float(np.mean(means)) if means else float('nan'),
-            'hausdorff': float(np.mean(hausdorffs)) if hausdorffs else float('nan'),
+            'mean_distance': float(np.mean(means)) if means else nan,
+            'hausdorff': float(np.mean(hausdorffs)) if hausdorffs else nan,
             'rank_correlation': float(np.mean(correlations)),
-            'planner_calls': 2 * dataset.n_demos}
+            'planner_calls': 3 * dataset.n_demos}

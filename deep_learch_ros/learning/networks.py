@@ -6,14 +6,26 @@ Each maps an encoded occupancy grid [B, C, H, W] to a positive cost per cell
 layer's output ``z`` becomes ``softplus(z) + floor``, a cost never below
 ``floor`` (so loss-augmented costs stay plannable).
 
-* ``conv_only``: six 3x3 convolutions at full resolution.
+* ``conv_only``: six 3x3 convolutions at full resolution; with ``dilated``
+  their dilations are :data:`DILATIONS`, a receptive field of 37 cells
+  instead of 13 (the cost ahead of a moving object reaches 0.35 of the grid
+  past it).
 * ``conv_deconv``: four 3x3 convolutions, each followed by 2x max-pooling; a
-  1x1 convolution at the bottleneck; four stride-2 deconvolutions back up.
+  1x1 convolution at the bottleneck; four 2x upsampling stages back up.
   The grid side must be divisible by 16.
 * ``conv_deconv_linear`` (the paper's Figure 1 network): three stride-2 3x3
   convolutions; two fully connected layers at the bottleneck, so information
-  crosses the whole image; three stride-2 deconvolutions. The grid side must
+  crosses the whole image; three 2x upsampling stages. The grid side must
   be divisible by 8, and the fully connected layers are built for one size.
+
+Convolutions pad with ``padding='replicate'`` (the default): with zeros, the
+hidden layers see a border unlike any free space and the learned map carries
+a frame along the map's edge; ``'zeros'`` is PyTorch's default.
+
+An upsampling stage is ``upsample='resize'`` (the default): bilinear 2x
+resize, then a 3x3 convolution; or ``'deconv'``, the paper's stride-2
+transposed convolution (kernel 4), whose uneven overlap prints a
+checkerboard on the learned map.
 """
 
 import torch
@@ -21,6 +33,10 @@ from torch import nn
 import torch.nn.functional as F
 
 NETWORKS = ('conv_only', 'conv_deconv', 'conv_deconv_linear')
+UPSAMPLING = ('resize', 'deconv')
+PADDINGS = ('replicate', 'zeros')
+#: The dilations of ``conv_only``'s six convolutions when ``dilated``.
+DILATIONS = (1, 2, 4, 8, 2, 1)
 
 
 class GridSizeError(ValueError):
@@ -29,6 +45,16 @@ class GridSizeError(ValueError):
 
 def _block(layer: nn.Module, channels: int) -> nn.Sequential:
     return nn.Sequential(layer, nn.BatchNorm2d(channels), nn.PReLU(channels))
+
+
+def _upsampling(c_in: int, c_out: int, upsample: str) -> nn.Module:
+    """Return a 2x upsampling layer: resize-then-convolve, or a transposed convolution."""
+    if upsample == 'resize':
+        return nn.Sequential(nn.Upsample(scale_factor=2, mode='bilinear', align_corners=False),
+                             nn.Conv2d(c_in, c_out, 3, padding=1))
+    if upsample == 'deconv':
+        return nn.ConvTranspose2d(c_in, c_out, 4, stride=2, padding=1)
+    raise ValueError(f'upsample must be one of {", ".join(UPSAMPLING)}, got {upsample!r}')
 
 
 class CostNetwork(nn.Module):
@@ -72,11 +98,14 @@ class ConvOnly(CostNetwork):
     """Six 3x3 convolutions, resolution constant."""
 
     def __init__(self, in_channels: int, width: int = 32, floor: float = 0.05,
-                 head: str = 'softplus'):
+                 head: str = 'softplus', dilated: bool = False):
         super().__init__(floor, head)
-        layers = [_block(nn.Conv2d(in_channels, width, 3, padding=1), width)]
-        layers += [_block(nn.Conv2d(width, width, 3, padding=1), width) for _ in range(4)]
-        layers += [nn.Conv2d(width, 1, 3, padding=1)]
+        dil = DILATIONS if dilated else (1,) * 6
+        layers = [_block(nn.Conv2d(in_channels, width, 3, padding=dil[0], dilation=dil[0]),
+                         width)]
+        layers += [_block(nn.Conv2d(width, width, 3, padding=d, dilation=d), width)
+                   for d in dil[1:5]]
+        layers += [nn.Conv2d(width, 1, 3, padding=dil[5], dilation=dil[5])]
         self.net = nn.Sequential(*layers)
 
     def body(self, x):
@@ -87,7 +116,7 @@ class ConvDeconv(CostNetwork):
     """Four conv + 2x max-pool stages, a 1x1 bottleneck, four deconvolutions."""
 
     def __init__(self, in_channels: int, width: int = 32, floor: float = 0.05,
-                 head: str = 'softplus'):
+                 head: str = 'softplus', upsample: str = 'resize'):
         super().__init__(floor, head)
         down, c_in = [], in_channels
         for _ in range(4):
@@ -95,9 +124,8 @@ class ConvDeconv(CostNetwork):
             c_in = width
         self.down = nn.Sequential(*down)
         self.bottleneck = _block(nn.Conv2d(width, width, 1), width)
-        up = [_block(nn.ConvTranspose2d(width, width, 4, stride=2, padding=1), width)
-              for _ in range(3)]
-        up += [nn.ConvTranspose2d(width, 1, 4, stride=2, padding=1)]
+        up = [_block(_upsampling(width, width, upsample), width) for _ in range(3)]
+        up += [_upsampling(width, 1, upsample)]
         self.up = nn.Sequential(*up)
 
     def check_size(self, height, width):
@@ -113,7 +141,7 @@ class ConvDeconvLinear(CostNetwork):
     """Three stride-2 convolutions, two fully connected layers, three deconvolutions."""
 
     def __init__(self, in_channels: int, size: int, width: int = 32, hidden: int = 256,
-                 floor: float = 0.05, head: str = 'softplus'):
+                 floor: float = 0.05, head: str = 'softplus', upsample: str = 'resize'):
         super().__init__(floor, head)
         if size % 8 or size < 8:
             raise GridSizeError(f'conv_deconv_linear needs a grid side divisible by 8 (three '
@@ -129,9 +157,9 @@ class ConvDeconvLinear(CostNetwork):
             nn.Linear(features, hidden), nn.BatchNorm1d(hidden), nn.PReLU(hidden),
             nn.Linear(hidden, features), nn.BatchNorm1d(features), nn.PReLU(features))
         self.up = nn.Sequential(
-            _block(nn.ConvTranspose2d(width, width, 4, stride=2, padding=1), width),
-            _block(nn.ConvTranspose2d(width, width, 4, stride=2, padding=1), width),
-            nn.ConvTranspose2d(width, 1, 4, stride=2, padding=1))
+            _block(_upsampling(width, width, upsample), width),
+            _block(_upsampling(width, width, upsample), width),
+            _upsampling(width, 1, upsample))
         self.width = width
 
     def check_size(self, height, width):
@@ -146,15 +174,28 @@ class ConvDeconvLinear(CostNetwork):
 
 
 def build_network(name: str, in_channels: int, size: int, width: int = 32,
-                  floor: float = 0.05, head: str = 'softplus') -> CostNetwork:
-    """Build network ``name`` (one of :data:`NETWORKS`) for size x size grids."""
+                  floor: float = 0.05, head: str = 'softplus', upsample: str = 'resize',
+                  dilated: bool = False, padding: str = 'replicate') -> CostNetwork:
+    """
+    Build network ``name`` (one of :data:`NETWORKS`) for size x size grids.
+
+    ``upsample`` applies to the two encoder-decoders, ``dilated`` to
+    ``conv_only``, ``padding`` (one of :data:`PADDINGS`) to every convolution
+    that pads.
+    """
+    if padding not in PADDINGS:
+        raise ValueError(f'padding must be one of {", ".join(PADDINGS)}, got {padding!r}')
     if name == 'conv_only':
-        net = ConvOnly(in_channels, width, floor, head)
+        net = ConvOnly(in_channels, width, floor, head, dilated)
     elif name == 'conv_deconv':
-        net = ConvDeconv(in_channels, width, floor, head)
+        net = ConvDeconv(in_channels, width, floor, head, upsample)
     elif name == 'conv_deconv_linear':
-        net = ConvDeconvLinear(in_channels, size, width, floor=floor, head=head)
+        net = ConvDeconvLinear(in_channels, size, width, floor=floor, head=head,
+                               upsample=upsample)
     else:
         raise ValueError(f'unknown network {name!r}; expected one of {", ".join(NETWORKS)}')
     net.check_size(size, size)
+    for module in net.modules():
+        if isinstance(module, nn.Conv2d) and any(module.padding):
+            module.padding_mode = padding
     return net

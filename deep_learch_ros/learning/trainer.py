@@ -21,49 +21,66 @@ the projection's batches (a numpy generator whose state is checkpointed), so a
 run resumed from its checkpoint continues exactly as an uninterrupted one.
 """
 
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, field, fields
 import time
 
 import numpy as np
 import torch
 
+from .augmentation import grid_symmetry, N_SYMMETRIES
 from .checkpoint import CheckpointError
+from .costmaps import planning_costs
 from .encoding import CHANNELS, encode_occupancy
 from .functional_gradient import augmented_costs, margin_map, regression_targets
 from .metrics import demo_lengths, evaluate
-from .networks import build_network, NETWORKS
+from .networks import build_network, NETWORKS, PADDINGS, UPSAMPLING
 from ..planning import plan_many
 from ..planning.geometry import path_costs
 from ..worlds.dataset import split_scenes
+
+
+def _setting(default, help_text: str):
+    """Return a TrainConfig field carrying its description (the CLI and node help)."""
+    return field(default=default, metadata={'help': help_text})
 
 
 @dataclass(frozen=True)
 class TrainConfig:
     """Every setting of a Deep-LEARCH run, with the defaults the README lists."""
 
-    model: str = 'conv_deconv_linear'
-    width: int = 32
-    inner_steps: int = 100
-    batch_scenes: int = 32
-    learning_rate: float = 1e-3
-    proximal: float = 1e-3
-    weight_decay: float = 1e-5
-    eta: float = 0.1
-    #: 'constant', or 'inverse': eta_t = eta * eta_m / (t + eta_m), i.e. r / (t + m).
-    eta_schedule: str = 'constant'
-    eta_m: float = 10.0
-    #: Learn in log space (exponentiated functional gradient, c = exp(f)): the
-    #: targets are log c + eta (len_plan - len_demo); else c + eta (...), clamped.
-    exponentiated: bool = True
-    margin_scale: float = 1.0
-    margin_sigma: float = 2.0
-    cost_floor: float = 0.05
-    augmented_floor: float = 0.05
-    validation_fraction: float = 0.2
-    split_seed: int = 0
-    seed: int = 0
-    #: Re-initialise the network every iteration (an ablation; the paper warm-starts).
-    reset_each_iteration: bool = False
+    model: str = _setting('conv_deconv_linear', 'network: ' + ', '.join(NETWORKS))
+    width: int = _setting(32, 'channels per layer')
+    upsample: str = _setting('resize', "the encoder-decoders' 2x upsampling: resize (bilinear, "
+                             "then a 3x3 convolution) or the paper's deconv (transposed "
+                             'convolution)')
+    padding: str = _setting('replicate', "the convolutions' padding: replicate, or zeros "
+                            "(PyTorch's default, which frames the map's edge)")
+    dilated: bool = _setting(False, 'conv_only with dilated convolutions (receptive field 37 '
+                             'cells, not 13)')
+    inner_steps: int = _setting(100, 'K, CNN training steps per LEARCH iteration')
+    batch_scenes: int = _setting(32, 'scenes per projection batch')
+    learning_rate: float = _setting(1e-3, "Adam's step size")
+    proximal: float = _setting(1e-3, 'lambda1, the proximal term |w - w_t|^2')
+    weight_decay: float = _setting(1e-5, 'lambda2, the weight decay |w|^2')
+    eta: float = _setting(0.1, 'functional-gradient step size')
+    eta_schedule: str = _setting('constant', 'constant, or inverse: eta_t = eta m / (t + m)')
+    eta_m: float = _setting(10.0, 'm of the inverse schedule')
+    exponentiated: bool = _setting(True, 'learn log-costs (exponentiated functional '
+                                   'gradient, c = exp(f)); else costs, clamped at the floor')
+    margin_scale: float = _setting(1.0, 'a of the margin loss')
+    margin_sigma: float = _setting(2.0, 's of the margin loss, cells')
+    cost_floor: float = _setting(0.05, 'least cost (and least regression target)')
+    augmented_floor: float = _setting(0.05, 'least loss-augmented cost')
+    validation_fraction: float = _setting(0.2, 'share of the scenes held out')
+    split_seed: int = _setting(0, 'seed of the train/validation split')
+    seed: int = _setting(0, "seed of the network's initialisation and the batches")
+    reset_each_iteration: bool = _setting(False, 're-initialise the CNN every iteration (an '
+                                          'ablation; the paper warm-starts)')
+    augment: bool = _setting(True, "train each projection batch under one of the grid's 8 "
+                             'symmetries, drawn at random (the paper does not augment)')
+    lethal_occupied: bool = _setting(True, 'plan with the occupied cells lethal, in training '
+                                     "and evaluation alike (off: the paper's all-learned "
+                                     'setting)')
 
     def __post_init__(self):
         problems = []
@@ -81,6 +98,10 @@ class TrainConfig:
         for name in ('proximal', 'weight_decay', 'margin_scale'):
             if not getattr(self, name) >= 0:
                 problems.append(f'{name} must be non-negative')
+        if self.padding not in PADDINGS:
+            problems.append(f'padding must be one of {", ".join(PADDINGS)}')
+        if self.upsample not in UPSAMPLING:
+            problems.append(f'upsample must be one of {", ".join(UPSAMPLING)}')
         if self.eta_schedule not in ('constant', 'inverse'):
             problems.append("eta_schedule must be 'constant' or 'inverse'")
         if not 0 < self.validation_fraction < 1:
@@ -190,8 +211,7 @@ class LearchTrainer:
 
     def _new_network(self, size):
         cfg = self.config
-        return build_network(cfg.model, len(CHANNELS), size, cfg.width, cfg.cost_floor,
-                             head='exp' if cfg.exponentiated else 'softplus').to(self.device)
+        return network_for(cfg, size).to(self.device)
 
     def set_data(self, dataset, split=None) -> None:
         """
@@ -239,8 +259,12 @@ class LearchTrainer:
             if not bool(m.any()):
                 continue
             x = self.train.inputs[idx.to(self.device)]
+            y = target[idx]
+            if cfg.augment and x.shape[-1] == x.shape[-2]:
+                k = int(self.rng.integers(N_SYMMETRIES))
+                x, y, m = (grid_symmetry(v, k) for v in (x, y, m))
             pred = self.net.log_cost(x) if cfg.exponentiated else self.net(x)
-            loss = 0.5 * ((pred - target[idx])[m] ** 2).mean()
+            loss = 0.5 * ((pred - y)[m] ** 2).mean()
             total = loss
             if cfg.proximal:
                 total = total + 0.5 * cfg.proximal * sum(((p - a) ** 2).sum()
@@ -267,7 +291,7 @@ class LearchTrainer:
     def _record(self, extra: dict) -> dict:
         t0 = time.perf_counter()
         metrics = evaluate(self.costs(self.val.inputs), self.val.margins, self.val.data,
-                           self.config.augmented_floor)
+                           self.config.augmented_floor, self.config.lethal_occupied)
         previous = self.history[-1] if self.history else {}
         row = {'iteration': self.iteration,
                'planner_calls': previous.get('planner_calls', 0) + extra.pop('plans', 0),
@@ -278,6 +302,21 @@ class LearchTrainer:
         self.history.append(row)
         return row
 
+    def loss_augmented_plans(self):
+        """
+        Return (costs [N, H, W] as planned on, the loss-augmented plans) of eq. 2.
+
+        One plan per training demonstration, from its start to its goal, on
+        ``max(c - l_d, augmented_floor)``; occupied cells lethal when the
+        configuration says so.
+        """
+        cfg = self.config
+        data = self.train.data
+        costs = planning_costs(self.costs(self.train.inputs), data.occupancy,
+                               cfg.lethal_occupied)
+        aug = augmented_costs(costs, self.train.margins, data.demo_scene, cfg.augmented_floor)
+        return costs, plan_many(aug, self.train.starts, self.train.goals)
+
     def step(self) -> dict:
         """Run one LEARCH iteration, then evaluate on the validation scenes; return the row."""
         if not self.history:
@@ -287,9 +326,7 @@ class LearchTrainer:
         cfg = self.config
         data = self.train.data
         t0 = time.perf_counter()
-        costs = self.costs(self.train.inputs)
-        aug = augmented_costs(costs, self.train.margins, data.demo_scene, cfg.augmented_floor)
-        plans = plan_many(aug, self.train.starts, self.train.goals)
+        costs, plans = self.loss_augmented_plans()
         t1 = time.perf_counter()
         demo_costs = path_costs(costs, data.demo_points, data.demo_offsets, data.demo_scene)
         train_loss = float(np.mean((demo_costs - plans.costs) / self.train.lengths))
@@ -346,6 +383,14 @@ class LearchTrainer:
         self.history = [dict(row) for row in state['history']]
 
 
+def network_for(config: TrainConfig, size: int):
+    """Return a fresh network of ``config``'s architecture for size x size grids."""
+    return build_network(config.model, len(CHANNELS), size, config.width, config.cost_floor,
+                         head='exp' if config.exponentiated else 'softplus',
+                         upsample=config.upsample, dilated=config.dilated,
+                         padding=config.padding)
+
+
 def network_from_checkpoint(state: dict, size: int, device: str = 'cpu'):
     """
     Return (network in eval mode, TrainConfig) rebuilt from a checkpoint dict.
@@ -358,8 +403,7 @@ def network_from_checkpoint(state: dict, size: int, device: str = 'cpu'):
     except (ValueError, TypeError) as exc:
         raise CheckpointError(f'the checkpoint has bad settings ({exc})')
     try:
-        net = build_network(config.model, len(CHANNELS), size, config.width, config.cost_floor,
-                            head='exp' if config.exponentiated else 'softplus')
+        net = network_for(config, size)
     except ValueError as exc:
         raise CheckpointError(f'the checkpoint network cannot take {size}x{size} grids ({exc})')
     try:

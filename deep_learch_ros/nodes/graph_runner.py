@@ -127,23 +127,29 @@ def report(watcher, out_dir, timeout):
         'learned_costmap'] and watcher.demos.get(fresh()[0]) and fresh()[0] in watcher.grids[
         'true_cost'], timeout), 'the held-out scene never got a learned cost and a demo'
     key = fresh()[0]
+    # The scene's demonstrations arrive one by one: take those there within a few seconds.
+    spin_until(watcher, lambda: len(watcher.demos[key]) >= 10, 5.0)
     occupancy = watcher.grids['occupancy'][key]
     info = occupancy.info
-    demo = watcher.demos[key][0]
-    points = path_points(demo)
-    req = GetPlan.Request()
-    req.start = make_pose(*points[0], occupancy.header.frame_id, info.map_load_time)
-    req.goal = make_pose(*points[-1], occupancy.header.frame_id, info.map_load_time)
-    assert watcher.get_plan.wait_for_service(timeout_sec=timeout), 'no /get_plan service'
-    future = watcher.get_plan.call_async(req)
-    assert spin_until(watcher, future.done, timeout), 'the planner did not answer'
-    plan_points = path_points(future.result().plan)
     to_grid = (lambda p: (p - (info.origin.position.x, info.origin.position.y))
                / info.resolution)
     true_cost = values_to_cost(grid_values(watcher.grids['true_cost'][key]))
     learned = values_to_cost(grid_values(watcher.grids['learned_costmap'][key]))
-    demo_cost = path_cost(true_cost, to_grid(points))
-    plan_cost = path_cost(true_cost, to_grid(plan_points)) if len(plan_points) > 1 else np.inf
+    assert watcher.get_plan.wait_for_service(timeout_sec=timeout), 'no /get_plan service'
+    ratios, plans = [], []
+    for demo in watcher.demos[key]:
+        points = path_points(demo)
+        req = GetPlan.Request()
+        req.start = make_pose(*points[0], occupancy.header.frame_id, info.map_load_time)
+        req.goal = make_pose(*points[-1], occupancy.header.frame_id, info.map_load_time)
+        future = watcher.get_plan.call_async(req)
+        assert spin_until(watcher, future.done, timeout), 'the planner did not answer'
+        plan_points = path_points(future.result().plan)
+        plans.append(plan_points)
+        plan_cost = path_cost(true_cost, to_grid(plan_points)) if len(plan_points) > 1 \
+            else np.inf
+        ratios.append(plan_cost / path_cost(true_cost, to_grid(points)))
+    points, plan_points = path_points(watcher.demos[key][0]), plans[0]
 
     fig, axes = plt.subplots(1, 3, figsize=(14, 4.6))
     draw_occupancy(axes[0], grid_values(occupancy), 'occupancy (held-out scene)')
@@ -159,8 +165,8 @@ def report(watcher, out_dir, timeout):
     png = os.path.join(out_dir, 'graph.png')
     fig.savefig(png, dpi=100)
     plt.close(fig)
-    return {'png': png, 'held_out_true_cost_ratio': plan_cost / demo_cost,
-            'planner_points': len(plan_points), **watcher.diagnostics}
+    return {'png': png, 'held_out_true_cost_ratio': float(np.mean(ratios)),
+            'held_out_plans': len(ratios), **watcher.diagnostics}
 
 
 def main(argv=None):

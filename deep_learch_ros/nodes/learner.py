@@ -51,6 +51,7 @@ from .qos import DEMONSTRATIONS, EVERY_SCENE, LATCHED
 from .spin import run_node
 from .training_process import SceneRecord, trainer_main
 from ..learning.checkpoint import CheckpointError, load_checkpoint
+from ..learning.costmaps import planning_costs
 from ..learning.trainer import network_from_checkpoint, predict_costs, TrainConfig
 
 # The node's defaults, as in config/deep_learch.yaml: online, training starts on a few
@@ -212,7 +213,7 @@ class LearnerNode(Node):
         for f in fields(TrainConfig):
             default = getattr(_TRAIN_DEFAULTS, f.name)
             self.declare_parameter(f.name, default, ParameterDescriptor(
-                description=f'Deep-LEARCH setting {f.name} (see TrainConfig)', read_only=True))
+                description=f'Deep-LEARCH setting: {f.metadata["help"]}', read_only=True))
         ro = {'read_only': True}
         self.declare_parameter('min_scenes', 8, ParameterDescriptor(
             description='scenes with demonstrations needed before training starts', **ro))
@@ -406,6 +407,8 @@ class LearnerNode(Node):
             if scene is None or net is None:
                 return
             cost = predict_costs(net, scene['values'][None])[0]
+        # Occupied cells are lethal (100) wherever a learned cost is planned on.
+        cost = planning_costs(cost, scene['values'], self.config.lethal_occupied)
         values = cost_to_values(cost, self.get_parameter('cost_max').value)
         info = scene['info']
         msg = make_grid(values, info.resolution, (info.origin.position.x,

@@ -5,7 +5,8 @@ Node ``(i, j)`` (row, column of corners; ``(x, y) = (j, i)``) is index
 ``i * (W + 1) + j``. An axis edge costs the cheaper of the two cells beside it,
 a diagonal ``sqrt(2)`` times the cell it crosses; obstacle (``inf``) edges are
 left out, and so are the edges of a corner closed between two diagonal
-obstacle cells (as in Field D*, :func:`..geometry.pinched`). Used by the tests and the benchmark with ``scipy.sparse.csgraph``.
+obstacle cells (as in Field D*, :func:`..geometry.pinched`). Used by the tests
+and the benchmark with ``scipy.sparse.csgraph``.
 """
 
 import numpy as np

@@ -1,0 +1,139 @@
+"""
+Learning quality: train a configuration on each data set and print the goal table.
+
+Usage: python bench/learning_quality.py [--kinds fully_observable,lidar,moving_object]
+           [--scenes 800] [--iterations 30] [--seeds 0,1,2] [--set key=value ...]
+           [--out bench/results/learning_quality.json]
+
+For each data set and seed: a fresh data set of ``--scenes`` scenes (seed s), the
+trainer's seeded 0.2 validation split held out (800 scenes: the issue's 640
+training scenes), ``--iterations`` LEARCH iterations of the package's default
+:class:`TrainConfig` with the ``--set`` overrides. Reported on the held-out scenes,
+beside reference rows measured on the same scenes: the true cost (the ceiling),
+a constant cost with the occupied cells lethal (no learning, the floor) and, on
+the lidar set, the true cost's formula on the seen obstacles (``sensor``). The
+learned row is also evaluated in the paper's all-learned setting (nothing lethal:
+``learned (all learned)``). Metrics: ``val_loss`` (the paper's LEARCH loss),
+``val_loss_scaled`` (the same for costs rescaled per scene to the true cost's mean:
+scale-free), ``cost_ratio`` (true cost of plans on the cost over the demonstrations'),
+``success_rate`` and ``rank_correlation`` with the true cost. The moving-object set
+also reports ``ahead_gt_behind``: the share of scenes whose learned cost ahead of
+the object exceeds the cost behind it.
+"""
+
+import argparse
+from dataclasses import asdict, fields, replace
+import os
+import statistics
+import sys
+import time
+
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), '..'))
+
+from common import default_out, write_report  # noqa: E402
+
+from deep_learch_ros.learning.costmaps import reference_costs  # noqa: E402
+from deep_learch_ros.learning.metrics import evaluate  # noqa: E402
+from deep_learch_ros.learning.quality import ahead_behind_share  # noqa: E402
+from deep_learch_ros.learning.trainer import LearchTrainer, TrainConfig  # noqa: E402
+from deep_learch_ros.worlds import generate_dataset, KINDS  # noqa: E402
+
+METRICS = ('val_loss', 'val_loss_scaled', 'cost_ratio', 'success_rate', 'rank_correlation')
+
+
+def parse_overrides(items) -> dict:
+    """Turn ``key=value`` strings into typed TrainConfig overrides."""
+    types = {f.name: type(f.default) for f in fields(TrainConfig)}
+    out = {}
+    for item in items:
+        key, _, text = item.partition('=')
+        if key not in types:
+            raise SystemExit(f'unknown setting {key!r}; known: {", ".join(types)}')
+        kind = types[key]
+        out[key] = text.lower() in ('1', 'true', 'yes') if kind is bool else kind(text)
+    return out
+
+
+def rows_for(trainer, kind) -> dict:
+    """Evaluate the trained network and the references on the held-out scenes."""
+    cfg = trainer.config
+    val = trainer.val
+    learned = trainer.costs(val.inputs)
+    rows = {'learned': evaluate(learned, val.margins, val.data, cfg.augmented_floor, True),
+            'learned (all learned)': evaluate(learned, val.margins, val.data,
+                                              cfg.augmented_floor, False)}
+    refs = ['true', 'constant'] + (['sensor'] if kind == 'lidar' else [])
+    for name in refs:
+        rows[name] = evaluate(reference_costs(name, val.data), val.margins, val.data,
+                              cfg.augmented_floor, True)
+    if kind == 'moving_object':
+        rows['learned']['ahead_gt_behind'] = ahead_behind_share(learned, val.data)
+        rows['true']['ahead_gt_behind'] = ahead_behind_share(val.data.true_cost, val.data)
+    return rows
+
+
+def draw(trainer, path):
+    """Draw three held-out scenes: occupancy, true cost, learned cost (occupied lethal)."""
+    from deep_learch_ros.learning.costmaps import with_lethal_occupied
+    from deep_learch_ros.plotting import save_cost_comparison
+    val = trainer.val.data
+    shown = list(range(min(3, val.n_scenes)))
+    learned = with_lethal_occupied(trainer.costs(trainer.val.inputs[shown]), val.occupancy[shown])
+    save_cost_comparison(val.occupancy[shown], val.true_cost[shown], learned, path,
+                         demos=[[val.demo(d) for d in val.demos_of(s)[:4]] for s in shown])
+    print(f'wrote {path}')
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--kinds', default=','.join(KINDS))
+    parser.add_argument('--scenes', type=int, default=800)
+    parser.add_argument('--iterations', type=int, default=30)
+    parser.add_argument('--seeds', default='0,1,2')
+    parser.add_argument('--set', nargs='*', default=[], metavar='KEY=VALUE',
+                        help='TrainConfig overrides, e.g. inner_steps=500 model=conv_only')
+    parser.add_argument('--out', default=default_out('learning_quality'))
+    parser.add_argument('--png', help='also draw 3 held-out scenes of each data set '
+                        '(first seed) to PNG_<kind>.png')
+    args = parser.parse_args(argv)
+    config = replace(TrainConfig(), **parse_overrides(args.set))
+    report = {'config': asdict(config),
+              'scenes': args.scenes, 'iterations': args.iterations, 'results': {}}
+    for kind in args.kinds.split(','):
+        per_seed = []
+        for seed in (int(s) for s in args.seeds.split(',')):
+            t0 = time.perf_counter()
+            data = generate_dataset(kind, args.scenes, seed + 1000)
+            trainer = LearchTrainer(data, replace(config, seed=seed, split_seed=seed))
+            trainer.run(args.iterations)
+            rows = rows_for(trainer, kind)
+            if args.png and len(per_seed) == 0:
+                draw(trainer, f'{args.png}_{kind}.png')
+            rows['learned']['curve'] = [r['val_loss_scaled'] for r in trainer.history]
+            rows['learned']['seconds'] = time.perf_counter() - t0
+            per_seed.append(rows)
+            print(f'{kind} seed {seed}: ' + ', '.join(
+                f'{m} {rows["learned"][m]:.3f}' for m in METRICS)
+                + f' ({rows["learned"]["seconds"]:.0f} s)', flush=True)
+        table = {}
+        for name in per_seed[0]:
+            keys = [k for k in per_seed[0][name]
+                    if isinstance(per_seed[0][name][k], float) and k != 'seconds']
+            table[name] = {k: [r[name][k] for r in per_seed] for k in keys}
+        report['results'][kind] = {'table': table, 'runs': per_seed}
+        print(f'\n{kind}: mean over seeds (min..max)')
+        cols = METRICS + (('ahead_gt_behind',) if kind == 'moving_object' else ())
+        print(f'{"":24}' + ''.join(f'{c:>22}' for c in cols))
+        for name, values in table.items():
+            cells = []
+            for c in cols:
+                v = values.get(c)
+                cells.append(f'{statistics.mean(v):8.3f} ({min(v):.3f}..{max(v):.3f})'
+                             if v else f'{"-":>22}')
+            print(f'{name:24}' + ''.join(f'{c:>22}' for c in cells))
+        print(flush=True)
+    write_report(args.out, report)
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,124 @@
+"""Learned-cost quality: symmetries, lethal occupied cells, scale-free loss, references."""
+
+from deep_learch_ros.learning.augmentation import grid_symmetry, N_SYMMETRIES
+from deep_learch_ros.learning.costmaps import reference_costs
+from deep_learch_ros.learning.functional_gradient import margin_maps, regression_targets
+from deep_learch_ros.learning.metrics import evaluate
+from deep_learch_ros.learning.trainer import LearchTrainer, TrainConfig
+from deep_learch_ros.planning import plan_many
+from deep_learch_ros.planning.geometry import path_costs
+from deep_learch_ros.worlds import DemoParams, generate_dataset
+from deep_learch_ros.worlds.generate import params_with
+from deep_learch_ros.worlds.occupancy import OCCUPIED
+from deep_learch_ros.worlds.true_cost import CostParams
+from grid_checks import assert_path_respects_walls
+import numpy as np
+import pytest
+from scipy.ndimage import distance_transform_edt
+import torch
+
+
+def small(kind='fully_observable', n=12, size=16, demos=6, seed=5):
+    return generate_dataset(kind, n, seed, params_with(size), DemoParams(per_scene=demos))
+
+
+def transform_points(points, k, n):
+    """Apply symmetry k of grid_symmetry to (x, y) points of an n x n grid, by hand."""
+    x, y = points[:, 0].copy(), points[:, 1].copy()
+    if k >= 4:                       # flip the columns: x -> n - x
+        x = n - x
+    for _ in range(k % 4):           # one quarter turn: cell (r, c) -> (n - 1 - c, r)
+        x, y = y, n - x
+    return np.stack([x, y], axis=1)
+
+
+def test_the_8_symmetries_transform_targets_as_the_paths_turn():
+    data = small(n=3)
+    n = data.occupancy.shape[1]
+    rng = np.random.default_rng(2)
+    costs = np.where(np.isfinite(data.true_cost), rng.uniform(1, 5, data.true_cost.shape), np.inf)
+    starts = data.demo_points[data.demo_offsets[:-1]]
+    goals = data.demo_points[data.demo_offsets[1:] - 1]
+    plans = plan_many(costs, starts, goals, map_index=data.demo_scene)
+    args = (data.demo_points, data.demo_offsets, plans.points, plans.offsets, data.demo_scene)
+    targets, mask = regression_targets(costs, *args, 0.1, 0.05, True)
+    seen = set()
+    for k in range(N_SYMMETRIES):
+        turned = grid_symmetry(torch.from_numpy(costs), k).numpy()
+        t_k, m_k = regression_targets(
+            np.ascontiguousarray(turned), transform_points(data.demo_points, k, n),
+            data.demo_offsets, transform_points(plans.points, k, n), plans.offsets,
+            data.demo_scene, 0.1, 0.05, True)
+        np.testing.assert_allclose(t_k, grid_symmetry(torch.from_numpy(targets), k).numpy(),
+                                   atol=1e-5)
+        np.testing.assert_array_equal(m_k, grid_symmetry(torch.from_numpy(mask), k).numpy())
+        seen.add(turned.tobytes())
+    assert len(seen) == 8            # eight different transforms of a generic map
+    with pytest.raises(ValueError):
+        grid_symmetry(torch.zeros(2, 2), 8)
+
+
+@pytest.mark.parametrize('kind', ['fully_observable', 'lidar'])
+def test_no_plan_on_a_learned_cost_enters_an_occupied_cell(kind):
+    data = small(kind, n=16, seed=9)
+    trainer = LearchTrainer(data, TrainConfig(model='conv_only', width=8, inner_steps=2,
+                                              batch_scenes=4, seed=3))
+    costs, plans = trainer.loss_augmented_plans()
+    occupied = trainer.train.data.occupancy == OCCUPIED
+    assert np.isinf(costs[occupied]).all() and np.isfinite(costs[~occupied]).all()
+    walls = np.where(occupied, np.inf, 1.0)
+    for d in range(len(plans)):
+        assert_path_respects_walls(walls[trainer.train.data.demo_scene[d]], plans.path(d))
+    # The paper's setting plans on the learned cost everywhere.
+    everywhere = LearchTrainer(data, TrainConfig(model='conv_only', width=8, inner_steps=2,
+                                                 batch_scenes=4, seed=3, lethal_occupied=False))
+    assert np.isfinite(everywhere.loss_augmented_plans()[0]).all()
+
+
+def test_the_scaled_loss_is_blind_to_the_cost_scale_and_the_paper_loss_is_not():
+    data = small(n=6)
+    margins = margin_maps(data, 1.0, 2.0)
+    rng = np.random.default_rng(4)
+    costs = rng.uniform(0.5, 3.0, data.true_cost.shape)
+    one = evaluate(costs, margins, data, 0.05)
+    other = evaluate(3.7 * costs, margins, data, 0.05)
+    assert other['val_loss_scaled'] == pytest.approx(one['val_loss_scaled'], rel=1e-9)
+    assert abs(other['val_loss'] - one['val_loss']) > 0.5 * one['val_loss']
+    for key in ('cost_ratio', 'success_rate', 'rank_correlation'):
+        assert other[key] == pytest.approx(one[key], rel=1e-9)
+
+
+def test_reference_rows_are_what_a_direct_computation_gives():
+    data = small(n=8)
+    margins = margin_maps(data, 1.0, 2.0)
+    true = evaluate(reference_costs('true', data), margins, data, 0.05)
+    # The demonstrations are the planner's own paths on the truth.
+    assert true['cost_ratio'] == pytest.approx(1.0, abs=1e-12)
+    assert true['success_rate'] == 1.0 and true['rank_correlation'] == pytest.approx(1.0)
+    assert true['val_loss'] == pytest.approx(true['val_loss_scaled'], rel=1e-6)
+    constant = reference_costs('constant', data)
+    assert (np.isinf(constant) == (data.occupancy == OCCUPIED)).all()
+    assert set(np.unique(constant[np.isfinite(constant)])) == {1.0}
+    row = evaluate(constant, margins, data, 0.05)
+    starts = data.demo_points[data.demo_offsets[:-1]]
+    goals = data.demo_points[data.demo_offsets[1:] - 1]
+    plans = plan_many(constant, starts, goals, map_index=data.demo_scene)
+    ratio = path_costs(data.true_cost, plans.points, plans.offsets, data.demo_scene) \
+        / data.demo_cost
+    assert row['cost_ratio'] == pytest.approx(ratio.mean(), rel=1e-12)
+    assert row['rank_correlation'] == 0.0
+    # All obstacles are seen in a fully observable scene: the sensor cost is the truth.
+    np.testing.assert_allclose(reference_costs('sensor', data), data.true_cost, rtol=1e-6)
+
+
+def test_the_sensor_reference_is_the_chomp_formula_on_the_seen_obstacles():
+    data = small('lidar', n=4, size=24)
+    sensor = reference_costs('sensor', data)
+    p = CostParams()
+    for s in range(data.n_scenes):
+        seen = data.occupancy[s] == OCCUPIED
+        d = np.maximum(distance_transform_edt(~seen) - 0.5, 0.0)
+        eps = p.influence * 24
+        direct = p.base + (2 * p.peak / eps) * np.where(d < eps, (d - eps) ** 2 / (2 * eps), 0)
+        np.testing.assert_allclose(sensor[s][~seen], direct[~seen])
+        assert np.isinf(sensor[s][seen]).all()
