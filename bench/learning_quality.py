@@ -13,12 +13,16 @@ beside reference rows measured on the same scenes: the true cost (the ceiling),
 a constant cost with the occupied cells lethal (no learning, the floor) and, on
 the lidar set, the true cost's formula on the seen obstacles (``sensor``). The
 learned row is also evaluated in the paper's all-learned setting (nothing lethal:
-``learned (all learned)``). Metrics: ``val_loss`` (the paper's LEARCH loss),
+``learned (all learned)``). Metrics: ``val_loss`` (the paper's LEARCH loss, always
+with the margin a = 1, s = 2 cells, whatever the training margin),
 ``val_loss_scaled`` (the same for costs rescaled per scene to the true cost's mean:
 scale-free), ``cost_ratio`` (true cost of plans on the cost over the demonstrations'),
 ``success_rate`` and ``rank_correlation`` with the true cost. The moving-object set
 also reports ``ahead_gt_behind``: the share of scenes whose learned cost ahead of
-the object exceeds the cost behind it.
+the object exceeds the cost behind it. The fully observable network is also scored,
+untouched, on ``--other-shapes`` maps of each of three shapes it never saw
+(:mod:`deep_learch_ros.worlds.other_shapes`: corridors, mazes of one-cell walls,
+clutter), beside their own true-cost and constant rows.
 """
 
 import argparse
@@ -33,11 +37,16 @@ sys.path.insert(0, os.path.join(os.path.dirname(__file__), '..'))
 from common import default_out, write_report  # noqa: E402
 
 from deep_learch_ros.learning.costmaps import reference_costs  # noqa: E402
+from deep_learch_ros.learning.functional_gradient import margin_maps  # noqa: E402
 from deep_learch_ros.learning.metrics import evaluate  # noqa: E402
 from deep_learch_ros.learning.quality import ahead_behind_share  # noqa: E402
-from deep_learch_ros.learning.trainer import LearchTrainer, TrainConfig  # noqa: E402
+from deep_learch_ros.learning.trainer import (LearchTrainer, predict_costs,  # noqa: E402
+                                              TrainConfig)
 from deep_learch_ros.worlds import generate_dataset, KINDS  # noqa: E402
+from deep_learch_ros.worlds.other_shapes import FAMILIES, other_shapes_dataset  # noqa: E402
 
+#: The margin loss (a, s) every reported LEARCH loss is measured with.
+YARDSTICK_MARGIN = (1.0, 2.0)
 METRICS = ('val_loss', 'val_loss_scaled', 'cost_ratio', 'success_rate', 'rank_correlation')
 
 
@@ -58,17 +67,34 @@ def rows_for(trainer, kind) -> dict:
     """Evaluate the trained network and the references on the held-out scenes."""
     cfg = trainer.config
     val = trainer.val
+    # One yardstick whatever the training margin: the paper's a = 1, s = 2 cells.
+    margins = margin_maps(val.data, *YARDSTICK_MARGIN)
     learned = trainer.costs(val.inputs)
-    rows = {'learned': evaluate(learned, val.margins, val.data, cfg.augmented_floor, True),
-            'learned (all learned)': evaluate(learned, val.margins, val.data,
+    rows = {'learned': evaluate(learned, margins, val.data, cfg.augmented_floor, True),
+            'learned (all learned)': evaluate(learned, margins, val.data,
                                               cfg.augmented_floor, False)}
     refs = ['true', 'constant'] + (['sensor'] if kind == 'lidar' else [])
     for name in refs:
-        rows[name] = evaluate(reference_costs(name, val.data), val.margins, val.data,
+        rows[name] = evaluate(reference_costs(name, val.data), margins, val.data,
                               cfg.augmented_floor, True)
     if kind == 'moving_object':
         rows['learned']['ahead_gt_behind'] = ahead_behind_share(learned, val.data)
         rows['true']['ahead_gt_behind'] = ahead_behind_share(val.data.true_cost, val.data)
+    return rows
+
+
+def other_shape_rows(trainer, n_scenes, seed) -> dict:
+    """Evaluate the network on maps of shapes never trained on, beside their references."""
+    rows = {}
+    for family in FAMILIES:
+        data = other_shapes_dataset(family, n_scenes, seed)
+        margins = margin_maps(data, *YARDSTICK_MARGIN)
+        floor = trainer.config.augmented_floor
+        rows[f'{family}: learned'] = evaluate(predict_costs(trainer.net, data.occupancy),
+                                              margins, data, floor, True)
+        rows[f'{family}: true'] = evaluate(reference_costs('true', data), margins, data, floor)
+        rows[f'{family}: constant'] = evaluate(reference_costs('constant', data), margins,
+                                               data, floor)
     return rows
 
 
@@ -93,6 +119,9 @@ def main(argv=None):
     parser.add_argument('--set', nargs='*', default=[], metavar='KEY=VALUE',
                         help='TrainConfig overrides, e.g. inner_steps=500 model=conv_only')
     parser.add_argument('--out', default=default_out('learning_quality'))
+    parser.add_argument('--other-shapes', type=int, default=40, metavar='N',
+                        help='maps of each other shape (corridors, maze, clutter) the fully '
+                             'observable network is also scored on (0: none)')
     parser.add_argument('--png', help='also draw 3 held-out scenes of each data set '
                         '(first seed) to PNG_<kind>.png')
     args = parser.parse_args(argv)
@@ -107,6 +136,8 @@ def main(argv=None):
             trainer = LearchTrainer(data, replace(config, seed=seed, split_seed=seed))
             trainer.run(args.iterations)
             rows = rows_for(trainer, kind)
+            if kind == 'fully_observable' and args.other_shapes:
+                rows.update(other_shape_rows(trainer, args.other_shapes, 9000 + seed))
             if args.png and len(per_seed) == 0:
                 draw(trainer, f'{args.png}_{kind}.png')
             rows['learned']['curve'] = [r['val_loss_scaled'] for r in trainer.history]

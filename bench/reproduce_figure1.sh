@@ -1,23 +1,39 @@
 #!/usr/bin/env bash
-# Reproduce the paper's Figure 1 (right): fully observable set, 800 scenes x 20
-# demonstrations, 32x32, Conv-Deconv-Linear, K = 100..4000, 30 LEARCH iterations,
-# and the single-step baseline. Resumable: run it again after an interruption.
+# Reproduce the paper's Figure 1 (right): 800 scenes x 20 demonstrations at 32x32,
+# K = 100..4000 inner steps, 30 LEARCH iterations, and the single-step baseline.
+# Resumable: run it again after an interruption.
 #
 # Usage: bench/reproduce_figure1.sh [OUT]    (default OUT: results/figure1)
-# Extra settings for `deep-learch train` can be passed in TRAIN_ARGS.
+# Environment:
+#   DATASET   fully_observable (default) | lidar | moving_object
+#   SETTINGS  package (default: this package's defaults) | paper (--paper-settings)
+#   SEEDS     seeds to run, e.g. "0 1 2" (default "0"): each seed draws its own data
+#             set, split and initialisation; runs go to OUT/<dataset>/<settings>/seed<S>
+#   KS        inner steps, comma-separated (default 100,500,1000,2000,4000)
+#   WIDTH     channels per layer (default: the settings' own)
+#   TRAIN_ARGS  extra `deep-learch train` flags
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=${1:-results/figure1}
 BIN=${BIN:-.venv/bin/deep-learch}
-WIDTH=${WIDTH:-16}
-mkdir -p "$OUT"
-if [ ! -f "$OUT/fully_observable.npz" ]; then
-  "$BIN" generate --dataset fully_observable --scenes 800 --demos 20 --size 32 --seed 0 \
-      --out "$OUT/fully_observable.npz"
-fi
-RESUME=()
-if ls "$OUT"/*/checkpoint.pt >/dev/null 2>&1; then RESUME=(--resume); fi
-# shellcheck disable=SC2086
-"$BIN" train --data "$OUT/fully_observable.npz" --model conv_deconv_linear \
-    --inner-steps 100,500,1000,2000,4000 --iterations 30 --baseline single_step \
-    --width "$WIDTH" --out "$OUT" "${RESUME[@]}" ${TRAIN_ARGS:-}
+DATASET=${DATASET:-fully_observable}
+SETTINGS=${SETTINGS:-package}
+SEEDS=${SEEDS:-0}
+KS=${KS:-100,500,1000,2000,4000}
+EXTRA=()
+if [ "$SETTINGS" = paper ]; then EXTRA+=(--paper-settings); fi
+if [ -n "${WIDTH:-}" ]; then EXTRA+=(--width "$WIDTH"); fi
+for SEED in $SEEDS; do
+  DIR="$OUT/$DATASET/$SETTINGS/seed$SEED"
+  mkdir -p "$DIR"
+  DATA="$OUT/$DATASET/data_seed$SEED.npz"
+  if [ ! -f "$DATA" ]; then
+    "$BIN" generate --dataset "$DATASET" --scenes 800 --demos 20 --size 32 --seed "$SEED" \
+        --out "$DATA"
+  fi
+  RESUME=()
+  if ls "$DIR"/*/checkpoint.pt >/dev/null 2>&1; then RESUME=(--resume); fi
+  # shellcheck disable=SC2086
+  "$BIN" train --data "$DATA" --inner-steps "$KS" --iterations 30 --baseline single_step \
+      --seed "$SEED" --out "$DIR" "${EXTRA[@]}" "${RESUME[@]}" ${TRAIN_ARGS:-}
+done

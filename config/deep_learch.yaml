@@ -41,12 +41,14 @@ demonstrator:
 
 learner:
   ros__parameters:
-    # conv_only | conv_deconv | conv_deconv_linear. The online graph starts training on
-    # a few scenes: there the fully convolutional conv_only generalises (validation loss
-    # falls), the two encoder-decoders overfit (it rises) until ~100s of scenes.
-    model: conv_only
+    # Deep-LEARCH settings (TrainConfig; `deep-learch train --help` says what each does).
+    # The package's defaults: the measurements behind them are in the README.
+    model: conv_only               # conv_only | conv_deconv | conv_deconv_linear
     width: 16
-    inner_steps: 100               # K, CNN training steps per LEARCH iteration
+    upsample: resize               # encoder-decoders: resize | deconv (the paper's)
+    padding: replicate             # replicate | zeros
+    dilated: false                 # conv_only: dilated convolutions (receptive field 37)
+    inner_steps: 500               # K, CNN training steps per LEARCH iteration
     batch_scenes: 32
     learning_rate: 0.001
     proximal: 0.001                # lambda1
@@ -55,7 +57,7 @@ learner:
     eta_schedule: constant         # constant | inverse (eta * m / (t + m))
     eta_m: 10.0
     exponentiated: true            # learn log-costs (exponentiated functional gradient)
-    margin_scale: 1.0
+    margin_scale: 0.1              # a of the margin loss (the paper's 1 biases the shape)
     margin_sigma: 2.0
     cost_floor: 0.05
     augmented_floor: 0.05
@@ -63,6 +65,8 @@ learner:
     split_seed: 0
     seed: 0
     reset_each_iteration: false
+    augment: true                  # the grid's 8 symmetries
+    lethal_occupied: true          # occupied cells lethal (100 in learned_costmap)
     min_scenes: 8
     max_scenes: 2000               # memory cap: the oldest scenes go first (counted)
     max_demos_per_scene: 200

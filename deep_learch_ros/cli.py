@@ -122,14 +122,15 @@ def _inner_steps(text: str) -> list:
 
 
 def _train_config(args):
-    from dataclasses import fields
+    from dataclasses import fields, replace
 
     from .learning.trainer import TrainConfig
-    values = {f.name: getattr(args, f.name) for f in fields(TrainConfig)
-              if getattr(args, f.name) is not None}
-    values.setdefault('split_seed', args.seed)      # one --seed sets both, unless told
+    values = {f.name: getattr(args, f.name) for f in fields(TrainConfig) if hasattr(args, f.name)}
+    if 'split_seed' not in values and 'seed' in values:
+        values['split_seed'] = values['seed']       # one --seed sets both, unless told
     try:
-        return TrainConfig(**values)
+        base = TrainConfig.paper() if args.paper_settings else TrainConfig()
+        return replace(base, **values)
     except ValueError as exc:
         raise CommandError(str(exc))
 
@@ -138,27 +139,30 @@ def add_training_flags(parser) -> None:
     """
     Add one flag per :class:`TrainConfig` field: ``--inner-steps`` for ``inner_steps``.
 
-    Defaults and help come from the field; a bool is ``--name`` / ``--no-name``.
+    Help and defaults come from the field; a bool is ``--name`` / ``--no-name``.
     ``--inner-steps`` takes a comma-separated list (one run per K).
+    ``--paper-settings`` starts from :meth:`TrainConfig.paper` instead; the
+    flags given override either.
     """
-    from dataclasses import fields, MISSING
+    from dataclasses import fields
 
     from .learning.trainer import TrainConfig
+    parser.add_argument('--paper-settings', action='store_true',
+                        help="start from the paper's settings (Conv-Deconv-Linear, "
+                             'deconvolutions, margin 1, no augmentation, nothing lethal)')
     for f in fields(TrainConfig):
         flag = '--' + f.name.replace('_', '-')
-        default = f.default if f.default is not MISSING else None
-        help_text = f'{f.metadata.get("help", "")} (default {default})'
+        help_text = f'{f.metadata.get("help", "")} (default {f.default})'
         if f.name == 'inner_steps':
-            parser.add_argument(flag, type=_inner_steps, default=[default], help=help_text
-                                + '; comma-separated: one run per K')
+            help_text += '; comma-separated: one run per K'
         elif f.name == 'split_seed':
-            parser.add_argument(flag, type=int, default=None, help=f.metadata['help']
-                                + ' (default: --seed)')
-        elif isinstance(default, bool):
-            parser.add_argument(flag, action=argparse.BooleanOptionalAction, default=default,
-                                help=help_text)
+            help_text = f.metadata['help'] + ' (default: --seed)'
+        if isinstance(f.default, bool):
+            parser.add_argument(flag, action=argparse.BooleanOptionalAction,
+                                default=argparse.SUPPRESS, help=help_text)
         else:
-            parser.add_argument(flag, type=type(default), default=default, help=help_text)
+            kind = _inner_steps if f.name == 'inner_steps' else type(f.default)
+            parser.add_argument(flag, type=kind, default=argparse.SUPPRESS, help=help_text)
 
 
 def cmd_train(args) -> int:
@@ -170,8 +174,11 @@ def cmd_train(args) -> int:
     from .learning.networks import GridSizeError
     from .learning.trainer import resolve_device
     dataset = _load_dataset(args.data)
-    inner_steps, args.inner_steps = args.inner_steps, args.inner_steps[0]
+    inner_steps = getattr(args, 'inner_steps', None)
+    if inner_steps is not None:
+        args.inner_steps = inner_steps[0]
     config = _train_config(args)
+    inner_steps = inner_steps or [config.inner_steps]
     if args.iterations < 1:
         raise CommandError('--iterations must be at least 1')
     try:

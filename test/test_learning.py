@@ -9,14 +9,13 @@ import sys
 
 from deep_learch_ros.learning.checkpoint import (CheckpointError, load_checkpoint,
                                                  save_checkpoint)
-from deep_learch_ros.learning.costmaps import with_lethal_occupied
-from deep_learch_ros.learning.functional_gradient import margin_map, regression_targets
-from deep_learch_ros.learning.metrics import path_distances, rank_correlation
+from deep_learch_ros.learning.costmaps import reference_costs
+from deep_learch_ros.learning.functional_gradient import (margin_map, margin_maps,
+                                                          regression_targets)
+from deep_learch_ros.learning.metrics import evaluate, path_distances, rank_correlation
 from deep_learch_ros.learning.networks import build_network, GridSizeError, NETWORKS
 from deep_learch_ros.learning.trainer import (LearchTrainer, network_from_checkpoint,
                                               TrainConfig)
-from deep_learch_ros.planning import plan_many
-from deep_learch_ros.planning.geometry import path_costs
 from deep_learch_ros.worlds import DemoParams, generate_dataset, save_dataset
 from deep_learch_ros.worlds.generate import params_with
 import numpy as np
@@ -115,32 +114,22 @@ def test_projection_lowers_the_masked_loss_and_the_proximal_term_holds_weights()
     assert moved[1e4] < 0.05 * moved[0.0]
 
 
-def _ratio_and_success(costs, data):
-    costs = with_lethal_occupied(costs, data.occupancy)
-    starts = data.demo_points[data.demo_offsets[:-1]]
-    goals = data.demo_points[data.demo_offsets[1:] - 1]
-    plans = plan_many(costs, starts, goals, map_index=data.demo_scene)
-    true = path_costs(data.true_cost, plans.points, plans.offsets, data.demo_scene)
-    # Failed paths count as twice the demonstration's cost.
-    ratio = np.where(np.isfinite(true), true / data.demo_cost, 2.0)
-    return float(ratio.mean()), float(np.isfinite(true).mean())
-
-
-@pytest.mark.slow
-def test_learning_beats_iteration_0_and_a_uniform_cost_map():
-    data = generate_dataset('fully_observable', 60, 7, params_with(16),
-                            DemoParams(per_scene=10))
-    trainer = LearchTrainer(data, TrainConfig(model='conv_deconv_linear', width=16,
-                                              inner_steps=60, eta=0.1, seed=0))
-    val = trainer.val.data
-    start_ratio, start_success = _ratio_and_success(trainer.costs(trainer.val.inputs), val)
-    uniform_ratio, uniform_success = _ratio_and_success(np.ones(val.true_cost.shape), val)
-    trainer.run(6)
-    ratio, success = _ratio_and_success(trainer.costs(trainer.val.inputs), val)
-    assert ratio < start_ratio - 0.02 and ratio < uniform_ratio - 0.02
-    assert success > uniform_success
+def test_learning_reaches_a_rank_and_ratio_that_a_constant_cost_does_not():
+    """64 fixed scenes, 4 iterations of the defaults at width 8: seeded, quick."""
+    data = generate_dataset('fully_observable', 64, 7, params_with(32), DemoParams(per_scene=10))
+    trainer = LearchTrainer(data, TrainConfig(width=8, inner_steps=100, seed=0))
+    val = trainer.val
+    margins = margin_maps(val.data, 1.0, 2.0)
+    constant = evaluate(reference_costs('constant', val.data), margins, val.data, 0.05)
+    before = evaluate(trainer.costs(val.inputs), margins, val.data, 0.05)
+    trainer.run(4)
+    after = evaluate(trainer.costs(val.inputs), margins, val.data, 0.05)
+    assert after['rank_correlation'] > 0.3 > constant['rank_correlation']
+    assert after['cost_ratio'] < constant['cost_ratio'] - 0.1
+    assert after['cost_ratio'] < before['cost_ratio'] - 0.05
+    assert after['success_rate'] == 1.0          # occupied cells are lethal
     history = trainer.history
-    assert len(history) == 7 and history[-1]['planner_calls'] == 6 * trainer.train.data.n_demos
+    assert len(history) == 5 and history[-1]['planner_calls'] == 4 * trainer.train.data.n_demos
 
 
 def test_checkpoint_round_trip_and_resume_equals_an_uninterrupted_run(tmp_path):

@@ -48,8 +48,8 @@ def _setting(default, help_text: str):
 class TrainConfig:
     """Every setting of a Deep-LEARCH run, with the defaults the README lists."""
 
-    model: str = _setting('conv_deconv_linear', 'network: ' + ', '.join(NETWORKS))
-    width: int = _setting(32, 'channels per layer')
+    model: str = _setting('conv_only', 'network: ' + ', '.join(NETWORKS))
+    width: int = _setting(16, 'channels per layer')
     upsample: str = _setting('resize', "the encoder-decoders' 2x upsampling: resize (bilinear, "
                              "then a 3x3 convolution) or the paper's deconv (transposed "
                              'convolution)')
@@ -57,7 +57,7 @@ class TrainConfig:
                             "(PyTorch's default, which frames the map's edge)")
     dilated: bool = _setting(False, 'conv_only with dilated convolutions (receptive field 37 '
                              'cells, not 13)')
-    inner_steps: int = _setting(100, 'K, CNN training steps per LEARCH iteration')
+    inner_steps: int = _setting(500, 'K, CNN training steps per LEARCH iteration')
     batch_scenes: int = _setting(32, 'scenes per projection batch')
     learning_rate: float = _setting(1e-3, "Adam's step size")
     proximal: float = _setting(1e-3, 'lambda1, the proximal term |w - w_t|^2')
@@ -67,7 +67,7 @@ class TrainConfig:
     eta_m: float = _setting(10.0, 'm of the inverse schedule')
     exponentiated: bool = _setting(True, 'learn log-costs (exponentiated functional '
                                    'gradient, c = exp(f)); else costs, clamped at the floor')
-    margin_scale: float = _setting(1.0, 'a of the margin loss')
+    margin_scale: float = _setting(0.1, 'a of the margin loss (the paper: 1)')
     margin_sigma: float = _setting(2.0, 's of the margin loss, cells')
     cost_floor: float = _setting(0.05, 'least cost (and least regression target)')
     augmented_floor: float = _setting(0.05, 'least loss-augmented cost')
@@ -108,6 +108,20 @@ class TrainConfig:
             problems.append('validation_fraction must lie in (0, 1)')
         if problems:
             raise ValueError('invalid training configuration: ' + '; '.join(problems))
+
+    @classmethod
+    def paper(cls, **overrides) -> 'TrainConfig':
+        """
+        Return the paper's settings (with ``overrides``): what this package changed, undone.
+
+        Conv-Deconv-Linear (the Figure 1 network) of width 32 with transposed
+        convolutions and zero padding, K = 100, margin a = 1, no augmentation,
+        and the all-learned cost: nothing lethal.
+        """
+        paper = {'model': 'conv_deconv_linear', 'width': 32, 'upsample': 'deconv',
+                 'padding': 'zeros', 'inner_steps': 100, 'margin_scale': 1.0,
+                 'augment': False, 'lethal_occupied': False}
+        return cls(**{**paper, **overrides})
 
     @classmethod
     def from_dict(cls, values: dict) -> 'TrainConfig':

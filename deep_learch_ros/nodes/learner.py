@@ -56,7 +56,7 @@ from ..learning.trainer import network_from_checkpoint, predict_costs, TrainConf
 
 # The node's defaults, as in config/deep_learch.yaml: online, training starts on a few
 # scenes, where the fully convolutional network generalises and the others overfit.
-_TRAIN_DEFAULTS = TrainConfig(model='conv_only', width=16)
+_TRAIN_DEFAULTS = TrainConfig()
 
 
 def serialized_stamp_key(data: bytes) -> int:
