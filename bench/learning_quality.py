@@ -143,6 +143,8 @@ def main(argv=None):
             rows['learned']['curve'] = [r['val_loss_scaled'] for r in trainer.history]
             rows['learned']['seconds'] = time.perf_counter() - t0
             per_seed.append(rows)
+            report['results'][kind] = {'runs': per_seed}
+            write_report(args.out, report)          # after every seed: a long run keeps its part
             print(f'{kind} seed {seed}: ' + ', '.join(
                 f'{m} {rows["learned"][m]:.3f}' for m in METRICS)
                 + f' ({rows["learned"]["seconds"]:.0f} s)', flush=True)

@@ -32,6 +32,7 @@ sys.path.insert(0, os.path.join(os.path.dirname(__file__), '..'))
 
 from common import default_out, write_report  # noqa: E402
 
+from deep_learch_ros.install_paths import program  # noqa: E402
 from deep_learch_ros.nodes.conversions import (cost_to_values, make_grid,  # noqa: E402
                                                make_pose, metres_to_grid, values_to_cost)
 from deep_learch_ros.nodes.qos import DEMONSTRATIONS, LATCHED  # noqa: E402
@@ -47,11 +48,9 @@ import rclpy  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.time import Time  # noqa: E402
 
-BIN = os.path.dirname(sys.executable)
-
 
 def _start(name, *params, log):
-    cmd = [os.path.join(BIN, name), '--ros-args']
+    cmd = [program(name), '--ros-args']
     for p in params:
         cmd += ['-p', p]
     return subprocess.Popen(cmd, start_new_session=True, stdout=log, stderr=subprocess.STDOUT)

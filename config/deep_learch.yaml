@@ -48,7 +48,8 @@ learner:
     upsample: resize               # encoder-decoders: resize | deconv (the paper's)
     padding: replicate             # replicate | zeros
     dilated: false                 # conv_only: dilated convolutions (receptive field 37)
-    inner_steps: 500               # K, CNN training steps per LEARCH iteration
+    inner_steps: 100               # K per LEARCH iteration (offline default 500: online,
+                                   # the data grow between iterations)
     batch_scenes: 32
     learning_rate: 0.001
     proximal: 0.001                # lambda1

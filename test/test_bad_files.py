@@ -7,11 +7,10 @@ evaluate``, the way users hand them over.
 """
 
 import os
-from pathlib import Path
 import pickle
 import subprocess
-import sys
 
+from deep_learch_ros.install_paths import program
 from deep_learch_ros.learning.checkpoint import save_checkpoint
 from deep_learch_ros.learning.trainer import LearchTrainer, TrainConfig
 from deep_learch_ros.worlds import generate_dataset, save_dataset
@@ -20,8 +19,6 @@ import numpy as np
 import pytest
 from ros_helpers import ros_env
 import torch
-
-BIN = Path(sys.executable).parent
 
 
 class _Exploit:
@@ -72,7 +69,7 @@ def _one_line(proc):
                                   'raw_pickle', 'missing'])
 def test_world_publisher_refuses_a_bad_data_file(files, name):
     path = files.get(name, files['marker'].parent / 'no_such.npz')
-    proc = subprocess.run([str(BIN / 'world_publisher'), '--ros-args', '-p',
+    proc = subprocess.run([program('world_publisher'), '--ros-args', '-p',
                            f'data_file:={path}'], env=ros_env(), capture_output=True,
                           text=True, timeout=120)
     assert proc.returncode == 2
@@ -86,7 +83,7 @@ def test_world_publisher_refuses_a_bad_data_file(files, name):
     ('good_checkpoint', 'truncated_data'), ('good_checkpoint', 'pickled_data'),
 ])
 def test_deep_learch_evaluate_refuses_bad_files(files, checkpoint, data):
-    proc = subprocess.run([str(BIN / 'deep-learch'), 'evaluate', '--checkpoint',
+    proc = subprocess.run([program('deep-learch'), 'evaluate', '--checkpoint',
                            str(files[checkpoint]), '--data', str(files[data])],
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2 and proc.stdout == ''
@@ -96,7 +93,7 @@ def test_deep_learch_evaluate_refuses_bad_files(files, checkpoint, data):
 
 def test_deep_learch_evaluate_takes_the_good_files(files):
     """The same command on the good pair works: the refusals above are about the files."""
-    proc = subprocess.run([str(BIN / 'deep-learch'), 'evaluate', '--checkpoint',
+    proc = subprocess.run([program('deep-learch'), 'evaluate', '--checkpoint',
                            str(files['good_checkpoint']), '--data', str(files['good_data'])],
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr

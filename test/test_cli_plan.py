@@ -2,14 +2,13 @@
 
 import json
 import math
-from pathlib import Path
 import subprocess
-import sys
 
+from deep_learch_ros.install_paths import program
 import numpy as np
 import pytest
 
-BIN = Path(sys.executable).parent / 'deep-learch'
+BIN = program('deep-learch')
 
 
 def run_cli(*args, cwd=None):

@@ -2,11 +2,10 @@
 
 import json
 import os
-from pathlib import Path
 import pickle
 import subprocess
-import sys
 
+from deep_learch_ros.install_paths import program
 from deep_learch_ros.learning.checkpoint import (CheckpointError, load_checkpoint,
                                                  save_checkpoint)
 from deep_learch_ros.learning.costmaps import reference_costs
@@ -22,7 +21,7 @@ import numpy as np
 import pytest
 import torch
 
-BIN = Path(sys.executable).parent / 'deep-learch'
+BIN = program('deep-learch')
 
 
 def small_dataset(n=24, size=16, demos=6, seed=3):
@@ -251,3 +250,23 @@ def test_train_and_evaluate_on_the_command_line(tmp_path):
                           capture_output=True, text=True, timeout=300)
     assert proc.returncode == 2
     assert len(proc.stderr.strip().splitlines()) == 1 and 'not a checkpoint' in proc.stderr
+
+
+def test_training_flags_are_the_config_fields_and_paper_settings_start_from_the_paper():
+    from dataclasses import fields
+
+    from deep_learch_ros.cli import _train_config, build_parser
+    parser = build_parser()
+    base = ['train', '--data', 'x.npz', '--out', 'o']
+    assert _train_config(parser.parse_args(base)) == TrainConfig()
+    paper = _train_config(parser.parse_args(base + ['--paper-settings', '--width', '16']))
+    assert paper == TrainConfig.paper(width=16)
+    assert (paper.model, paper.upsample, paper.margin_scale, paper.augment,
+            paper.lethal_occupied) == ('conv_deconv_linear', 'deconv', 1.0, False, False)
+    config = _train_config(parser.parse_args(base + ['--no-augment', '--seed', '4',
+                                                     '--margin-scale', '0.3']))
+    assert (config.augment, config.seed, config.split_seed, config.margin_scale) == \
+        (False, 4, 4, 0.3)
+    help_text = parser._subparsers._group_actions[0].choices['train'].format_help()
+    for f in fields(TrainConfig):
+        assert '--' + f.name.replace('_', '-') in help_text

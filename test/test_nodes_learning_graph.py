@@ -1,11 +1,11 @@
 """The demonstrator and learner nodes with the rest of the graph, over real DDS."""
 
 import os
-from pathlib import Path
 import signal
 import subprocess
 import sys
 
+from deep_learch_ros.install_paths import program
 from deep_learch_ros.learning.checkpoint import load_checkpoint
 from deep_learch_ros.nodes.conversions import make_grid, make_path
 from deep_learch_ros.nodes.demonstrator import Demonstrator
@@ -28,7 +28,6 @@ from rclpy.time import Time
 from ros_helpers import ros_env, RosGraph
 from std_srvs.srv import Trigger
 
-BIN = Path(sys.executable).parent
 LEARNER = [Parameter('model', value='conv_only'), Parameter('width', value=8),
            Parameter('inner_steps', value=5), Parameter('min_scenes', value=3),
            Parameter('validation_fraction', value=0.3), Parameter('pending_timeout', value=1.0)]
@@ -187,14 +186,14 @@ def _run_probe(env, need, timeout=150):
 def test_learner_process_checkpoints_on_sigint_and_resumes(tmp_path):
     env = ros_env()
     checkpoint = tmp_path / 'learner.pt'
-    learner_args = [str(BIN / 'learner'), '--ros-args', '-p', 'model:=conv_only',
+    learner_args = [program('learner'), '--ros-args', '-p', 'model:=conv_only',
                     '-p', 'width:=8', '-p', 'inner_steps:=5', '-p', 'min_scenes:=3',
                     '-p', f'checkpoint:={checkpoint}']
     others = [
-        [str(BIN / 'world_publisher'), '--ros-args', '-p', 'size:=16', '-p', 'rate:=4.0'],
-        [str(BIN / 'planner'), '--ros-args', '-r', '__ns:=/expert', '-p',
+        [program('world_publisher'), '--ros-args', '-p', 'size:=16', '-p', 'rate:=4.0'],
+        [program('planner'), '--ros-args', '-r', '__ns:=/expert', '-p',
          'cost_topic:=/true_cost'],
-        [str(BIN / 'demonstrator'), '--ros-args', '-p', 'demos_per_scene:=5'],
+        [program('demonstrator'), '--ros-args', '-p', 'demos_per_scene:=5'],
     ]
     start = lambda cmd: subprocess.Popen(cmd, env=env, start_new_session=True,  # noqa: E731
                                          stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
@@ -225,7 +224,7 @@ def test_learner_killed_mid_iteration_comes_back_with_all_its_input(tmp_path):
     env = ros_env()
     graph = RosGraph(domain_id=int(env['ROS_DOMAIN_ID']))
     checkpoint = tmp_path / 'learner.pt'
-    args = [str(BIN / 'learner'), '--ros-args', '-p', 'model:=conv_only', '-p', 'width:=8',
+    args = [program('learner'), '--ros-args', '-p', 'model:=conv_only', '-p', 'width:=8',
             '-p', 'inner_steps:=20', '-p', 'min_scenes:=3', '-p', f'checkpoint:={checkpoint}']
     log = open(tmp_path / 'learner.log', 'wb')
     start = lambda: subprocess.Popen(args, env=env, start_new_session=True,  # noqa: E731

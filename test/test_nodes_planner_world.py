@@ -1,10 +1,10 @@
 """The planner and world_publisher nodes over real DDS: in-process and as processes."""
 
-from pathlib import Path
 import signal
 import subprocess
 import sys
 
+from deep_learch_ros.install_paths import program
 from deep_learch_ros.nodes.conversions import (cost_to_values, make_grid, make_pose,
                                                path_points, values_to_cost)
 from deep_learch_ros.nodes.planner import PlannerNode
@@ -23,7 +23,6 @@ from rclpy.time import Time
 from ros_helpers import ros_env, RosGraph
 from std_srvs.srv import Trigger
 
-BIN = Path(sys.executable).parent
 RESOLUTION = 0.5
 ORIGIN = (-3.0, 2.0)
 
@@ -137,10 +136,10 @@ def test_world_publisher_latches_scenes_with_one_stamp(graph):
 def test_node_processes_talk_over_dds_and_exit_cleanly(sig):
     env = ros_env()
     commands = [
-        [str(BIN / 'world_publisher'), '--ros-args', '-p', 'rate:=5.0', '-p', 'size:=16'],
-        [str(BIN / 'planner'), '--ros-args', '-p', 'cost_topic:=true_cost'],
-        [str(BIN / 'demonstrator'), '--ros-args', '-p', 'planner_service:=/get_plan'],
-        [str(BIN / 'learner'), '--ros-args', '-p', 'min_scenes:=1000'],
+        [program('world_publisher'), '--ros-args', '-p', 'rate:=5.0', '-p', 'size:=16'],
+        [program('planner'), '--ros-args', '-p', 'cost_topic:=true_cost'],
+        [program('demonstrator'), '--ros-args', '-p', 'planner_service:=/get_plan'],
+        [program('learner'), '--ros-args', '-p', 'min_scenes:=1000'],
     ]
     procs = [subprocess.Popen(cmd, env=env, start_new_session=True, stdout=subprocess.PIPE,
                               stderr=subprocess.STDOUT) for cmd in commands]

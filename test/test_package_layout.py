@@ -1,5 +1,6 @@
 """The package as colcon builds it on a ROS install: ament_python layout under install/."""
 
+import os
 from pathlib import Path
 import shutil
 import subprocess
@@ -29,3 +30,13 @@ def test_colcon_build_lays_out_an_ament_python_package(tmp_path):
         shipped = sorted(p.name for p in (ROOT / folder).glob('*') if p.is_file())
         installed = sorted(p.name for p in (prefix / 'share/deep_learch_ros' / folder).glob('*'))
         assert installed == shipped
+    # Through the ament index (a sourced install), the programs and the config are the
+    # installed ones, not the venv's or the source tree's.
+    env = {**os.environ, 'AMENT_PREFIX_PATH': str(prefix)}
+    code = ('from deep_learch_ros.install_paths import program, share_file; '
+            "print(program('learner')); print(share_file('config', 'deep_learch.yaml'))")
+    found = subprocess.run([sys.executable, '-c', code], env=env, capture_output=True,
+                           text=True, timeout=60)
+    assert found.returncode == 0, found.stderr
+    assert found.stdout.split() == [str(prefix / 'lib/deep_learch_ros/learner'),
+                                    str(prefix / 'share/deep_learch_ros/config/deep_learch.yaml')]

@@ -7,10 +7,9 @@ console scripts: a bad value on the command line ends the process with status 2 
 one line naming the parameter.
 """
 
-from pathlib import Path
 import subprocess
-import sys
 
+from deep_learch_ros.install_paths import program
 from deep_learch_ros.nodes.demonstrator import Demonstrator
 from deep_learch_ros.nodes.learner import LearnerNode
 from deep_learch_ros.nodes.planner import PlannerNode
@@ -24,7 +23,6 @@ from ros_helpers import ros_env, RosGraph
 
 NODES = {'world_publisher': WorldPublisher, 'planner': PlannerNode,
          'demonstrator': Demonstrator, 'learner': LearnerNode}
-BIN = Path(sys.executable).parent
 
 
 @pytest.fixture(scope='module')
@@ -132,7 +130,7 @@ def test_every_node_declares_ranges_or_read_only_for_its_numbers():
     ('learner', 'eta:=fast', 'eta'),
 ])
 def test_a_bad_setting_at_start_up_ends_the_node_with_one_line(script, arg, message):
-    proc = subprocess.run([str(BIN / script), '--ros-args', '-p', arg], env=ros_env(),
+    proc = subprocess.run([program(script), '--ros-args', '-p', arg], env=ros_env(),
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2, proc.stderr[-2000:]
     lines = [line for line in proc.stderr.splitlines() if line.strip()]

@@ -122,3 +122,22 @@ def test_the_sensor_reference_is_the_chomp_formula_on_the_seen_obstacles():
         direct = p.base + (2 * p.peak / eps) * np.where(d < eps, (d - eps) ** 2 / (2 * eps), 0)
         np.testing.assert_allclose(sensor[s][~seen], direct[~seen])
         assert np.isinf(sensor[s][seen]).all()
+
+
+def test_other_shape_maps_are_what_they_say():
+    from deep_learch_ros.worlds.other_shapes import other_shapes_dataset
+    from scipy.ndimage import label
+    for family in ('corridors', 'maze', 'clutter'):
+        data = other_shapes_dataset(family, 3, 11, demo_params=DemoParams(per_scene=4))
+        free = data.occupancy != OCCUPIED
+        for s in range(3 if family != 'clutter' else 0):
+            _, regions = label(free[s])
+            assert regions == 1, (family, s)      # a spanning tree, walls with gaps
+        walls = np.where(free, 1.0, np.inf)
+        for d in range(data.n_demos):
+            assert_path_respects_walls(walls[data.demo_scene[d]], data.demo(d))
+    maze = other_shapes_dataset('maze', 1, 2, demo_params=DemoParams(per_scene=1))
+    wall = maze.occupancy[0, :29, :29] == OCCUPIED
+    # One-cell walls: no 2x2 block of wall cells inside the maze.
+    blocks = wall[:-1, :-1] & wall[1:, :-1] & wall[:-1, 1:] & wall[1:, 1:]
+    assert not blocks.any()

@@ -1,10 +1,9 @@
 """The three synthetic data sets: determinism, demonstrations, lidar, moving object, files."""
 
 import math
-from pathlib import Path
 import subprocess
-import sys
 
+from deep_learch_ros.install_paths import program
 from deep_learch_ros.planning import path_cost, plan
 from deep_learch_ros.worlds import (DatasetError, DemoParams, FREE, generate_dataset, HEADING,
                                     load_dataset, make_scene, OCCUPIED, save_dataset,
@@ -13,7 +12,7 @@ from deep_learch_ros.worlds.lidar import beam_angles
 import numpy as np
 import pytest
 
-BIN = Path(sys.executable).parent / 'deep-learch'
+BIN = program('deep-learch')
 
 
 @pytest.fixture(scope='module')

@@ -30,6 +30,7 @@ from std_srvs.srv import Trigger
 from .conversions import grid_values, make_pose, path_points, stamp_key, values_to_cost
 from .diagnostics import learner_status
 from .qos import DEMONSTRATIONS, LATCHED
+from ..install_paths import program, share_file
 
 # The demonstrator waits for two subscribers on demonstrations: the learner and the
 # runner's watcher (demonstrations are volatile: made before both listen, one is lost).
@@ -38,14 +39,11 @@ NODES = [('world_publisher', []), ('planner', ['-r', '__ns:=/expert']),
 
 
 def default_config() -> str:
-    """Return the config file shipped with the package (source tree or share/)."""
-    here = os.path.dirname(os.path.abspath(__file__))
-    for candidate in (os.path.join(here, '..', '..', 'config', 'deep_learch.yaml'),
-                      os.path.join(sys.prefix, 'share', 'deep_learch_ros', 'config',
-                                   'deep_learch.yaml')):
-        if os.path.exists(candidate):
-            return os.path.abspath(candidate)
-    raise FileNotFoundError('config/deep_learch.yaml not found; pass --config')
+    """Return the config file shipped with the package (install share/ or source tree)."""
+    try:
+        return share_file('config', 'deep_learch.yaml')
+    except FileNotFoundError as exc:
+        raise FileNotFoundError(f'{exc}; pass --config')
 
 
 class Watcher(Node):
@@ -87,12 +85,11 @@ def spin_until(node, predicate, timeout):
 
 def start_graph(config: str, env: dict, log_dir: str, extra=None):
     """Start the graph's processes; returns them (each in its own process group)."""
-    bin_dir = os.path.dirname(sys.executable)
     procs = []
     for name, args in NODES:
         expert = '__ns:=/expert' in args
         log = open(os.path.join(log_dir, f'{name}{"_expert" if expert else ""}.log'), 'w')
-        cmd = [os.path.join(bin_dir, name), '--ros-args', '--params-file', config, *args,
+        cmd = [program(name), '--ros-args', '--params-file', config, *args,
                *(extra or {}).get(name, [])]
         procs.append(subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT,
                                       start_new_session=True))

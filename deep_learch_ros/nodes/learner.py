@@ -56,7 +56,8 @@ from ..learning.trainer import network_from_checkpoint, predict_costs, TrainConf
 
 # The node's defaults, as in config/deep_learch.yaml: online, training starts on a few
 # scenes, where the fully convolutional network generalises and the others overfit.
-_TRAIN_DEFAULTS = TrainConfig()
+# Online, scenes keep arriving: fewer projection steps per iteration than offline.
+_TRAIN_DEFAULTS = TrainConfig(inner_steps=100)
 
 
 def serialized_stamp_key(data: bytes) -> int:

@@ -11,11 +11,11 @@ learner's training process).
 import os
 import signal
 import subprocess
-import sys
 
 from diagnostic_msgs.msg import DiagnosticArray
 
 from .diagnostics import status_values
+from ..install_paths import program
 
 
 def rss_mb(pid: int, children: bool = True) -> float:
@@ -65,12 +65,13 @@ class NodeProcesses:
     def __init__(self, env: dict, log_dir: str, bin_dir: str = None):
         self.env = env
         self.log_dir = log_dir
-        self.bin_dir = bin_dir or os.path.dirname(sys.executable)
+        self.bin_dir = bin_dir
         self.procs = {}
 
     def start(self, name: str, script: str, *params: str, args=()) -> subprocess.Popen:
         """Start ``script`` as node ``name`` with ``-p`` ``params``; its log: ``<name>.log``."""
-        cmd = [os.path.join(self.bin_dir, script), '--ros-args', '-r', f'__node:={name}',
+        path = os.path.join(self.bin_dir, script) if self.bin_dir else program(script)
+        cmd = [path, '--ros-args', '-r', f'__node:={name}',
                *args]
         for p in params:
             cmd += ['-p', p]
