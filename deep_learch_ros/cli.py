@@ -220,6 +220,9 @@ def _training_figures(runs, dataset, out, device):
                          os.path.join(out, 'figure1_planner_calls.png'))
     save_learning_curves(runs, 'wall_seconds', 'wall-clock seconds (training)',
                          os.path.join(out, 'figure1_wall_clock.png'))
+    save_learning_curves(runs, 'iteration', 'LEARCH iterations',
+                         os.path.join(out, 'figure1_scaled.png'), y_key='val_loss_scaled',
+                         y_label='validation LEARCH loss, scale-free')
     best = max((n for n in runs if n != 'single_step'),
                key=lambda n: runs[n][0].inner_steps, default='single_step')
     from .learning.costmaps import planning_costs

@@ -102,6 +102,29 @@ def save_learning_curves(runs: dict, x_key: str, x_label: str, out: str,
     plt.close(fig)
 
 
+def save_curve_bands(curves: dict, out: str, x_label: str = 'LEARCH iterations',
+                     y_label: str = 'validation LEARCH loss'):
+    """
+    Write a PNG of one mean curve per run with the band of its seeds (min to max).
+
+    ``curves`` maps a run's name to a list (one per seed) of (xs, ys) of equal length.
+    """
+    fig, ax = plt.subplots(figsize=(6.4, 4.4))
+    for name, seeds in curves.items():
+        xs = np.asarray(seeds[0][0], dtype=float)
+        ys = np.array([np.asarray(y, dtype=float) for _, y in seeds])
+        line, = ax.plot(xs, ys.mean(axis=0), '--' if name == 'single_step' else '-',
+                        label=f'{name} ({len(seeds)} seeds)')
+        ax.fill_between(xs, ys.min(axis=0), ys.max(axis=0), color=line.get_color(), alpha=0.2)
+    ax.set_xlabel(x_label)
+    ax.set_ylabel(y_label)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+
+
 def save_cost_comparison(occupancy, true_cost, learned, out: str, demos=None, plans=None):
     """
     Write a PNG of N scenes as rows: occupancy, true cost, learned cost [N, H, W].
