@@ -3,6 +3,7 @@
 import signal
 import subprocess
 import sys
+import time
 
 from deep_learch_ros.install_paths import program
 from deep_learch_ros.nodes.conversions import (cost_to_values, make_grid, make_pose,
@@ -132,8 +133,10 @@ def test_world_publisher_latches_scenes_with_one_stamp(graph):
     assert not world.set_parameters([Parameter('rate', value=-1.0)])[0].successful
 
 
-@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
-def test_node_processes_talk_over_dds_and_exit_cleanly(sig):
+@pytest.mark.parametrize('sig, repeats', [(signal.SIGINT, 1), (signal.SIGTERM, 1),
+                                          (signal.SIGINT, 2)])
+def test_node_processes_talk_over_dds_and_exit_cleanly(sig, repeats):
+    """Every node exits 0 on a stop signal; a repeated one (launch re-sends SIGINT) too."""
     env = ros_env()
     commands = [
         [program('world_publisher'), '--ros-args', '-p', 'rate:=5.0', '-p', 'size:=16'],
@@ -149,9 +152,11 @@ def test_node_processes_talk_over_dds_and_exit_cleanly(sig):
         assert probe.returncode == 0, probe.stdout + probe.stderr
         assert int(probe.stdout.strip()) > 1
     finally:
-        for proc in procs:
-            if proc.poll() is None:
-                proc.send_signal(sig)
+        for _ in range(repeats):
+            for proc in procs:
+                if proc.poll() is None:
+                    proc.send_signal(sig)
+            time.sleep(0.05)
         codes = [proc.wait(timeout=30) for proc in procs]
     assert codes == [0, 0, 0, 0], [p.stdout.read().decode()[-2000:] for p in procs]
 

@@ -6,7 +6,10 @@ moment, which races the executor (an ``RCLError`` out of the wait set, a node
 teardown that hangs in the middle layer). Here SIGINT and SIGTERM only set a
 flag; the main thread sees it within ``POLL_S``, stops spinning and tears down
 in order: executor, ``before_destroy`` (the learner checkpoints), node, context.
-A second signal while that runs ends the process the default way.
+A repeated signal while that runs is not fatal (launch, when not interactive, sends
+SIGINT to a process that already had it from its process group); the third ends the
+process the default way, a way out of a teardown that hangs. Once torn down, the
+process ignores them while the interpreter exits.
 """
 
 import signal
@@ -26,24 +29,23 @@ STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 
 class StopFlag:
-    """Set by SIGINT or SIGTERM; a second signal gets the default action."""
+    """Set by SIGINT or SIGTERM; the second is ignored, the third gets the default action."""
+
+    #: Stop signals taken before the default action ends the process.
+    TOLERATED = 2
 
     def __init__(self):
         self.event = threading.Event()
-        self.previous = {}
+        self.received = 0
 
     def install(self) -> None:
         """Take over SIGINT and SIGTERM (main thread only)."""
         for sig in STOP_SIGNALS:
-            self.previous[sig] = signal.signal(sig, self._on_signal)
-
-    def restore(self) -> None:
-        """Give the signals back to whoever had them."""
-        for sig, handler in self.previous.items():
-            signal.signal(sig, handler)
+            signal.signal(sig, self._on_signal)
 
     def _on_signal(self, signum, frame):
-        if self.event.is_set():
+        self.received += 1
+        if self.received > self.TOLERATED:
             signal.signal(signum, signal.SIG_DFL)
             signal.raise_signal(signum)
         self.event.set()
@@ -87,7 +89,12 @@ def run_node(make_node, args=None, before_destroy=None, fatal=(ValueError,)) -> 
                 before_destroy(node)
             node.destroy_node()
         rclpy.try_shutdown()
-        stop.restore()
+        # Torn down: what is left is the interpreter's exit, where rclpy's shutdown and
+        # then Python's finalisation reset the stop signals to their default action,
+        # so a repeated signal then ended the process with -2. Ignored (Python leaves
+        # an ignored signal alone) until the process is gone.
+        for sig in STOP_SIGNALS:
+            signal.signal(sig, signal.SIG_IGN)
 
 
 def spin_until(executor, predicate, timeout_sec: float, poll_s: float = 0.05) -> bool:
