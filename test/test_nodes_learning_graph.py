@@ -318,8 +318,9 @@ def test_whole_graph_learns_validation_loss_falls_over_iterations(tmp_path):
 
     24 scenes on request, 10 demonstrations each through the expert planner, the
     learner (config defaults; training waits for all 24 scenes) for 5 iterations: the
-    validation loss of the 5th is below the 1st's. Offline, the same settings on four
-    data set seeds fell by 0.07 to 0.12 over those iterations (0.63 -> 0.51 typical).
+    validation loss of the 5th is below the 1st's. (With the shipped margin a = 0.1 the
+    loss is about a tenth of the paper margin's; passed 4 of 4 runs alone, about 36 s
+    each. On a machine loaded by two training runs it reached 4 iterations in 240 s.)
     """
     from deep_learch_ros.nodes.graph_runner import default_config, start_graph, stop_graph
     from deep_learch_ros.nodes.graph_runner import Watcher
