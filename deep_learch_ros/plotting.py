@@ -77,6 +77,17 @@ def save_scene(dataset, scene: int, out: str):
     plt.close(fig)
 
 
+def _finish_curves(fig, ax, x_label: str, y_label: str, out: str) -> None:
+    """Label, grid and legend a curves figure, write it to ``out`` and close it."""
+    ax.set_xlabel(x_label)
+    ax.set_ylabel(y_label)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+
+
 def save_learning_curves(runs: dict, x_key: str, x_label: str, out: str,
                          y_key: str = 'val_loss', y_label: str = 'validation LEARCH loss'):
     """
@@ -93,13 +104,7 @@ def save_learning_curves(runs: dict, x_key: str, x_label: str, out: str,
         label = 'single-step baseline (K=1)' if name == 'single_step' else \
             f'CNN training steps: {config.inner_steps:,}'
         ax.plot(xs, ys, '--' if name == 'single_step' else '-', marker='.', label=label)
-    ax.set_xlabel(x_label)
-    ax.set_ylabel(y_label)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
+    _finish_curves(fig, ax, x_label, y_label, out)
 
 
 def save_curve_bands(curves: dict, out: str, x_label: str = 'LEARCH iterations',
@@ -116,13 +121,7 @@ def save_curve_bands(curves: dict, out: str, x_label: str = 'LEARCH iterations',
         line, = ax.plot(xs, ys.mean(axis=0), '--' if name == 'single_step' else '-',
                         label=f'{name} ({len(seeds)} seeds)')
         ax.fill_between(xs, ys.min(axis=0), ys.max(axis=0), color=line.get_color(), alpha=0.2)
-    ax.set_xlabel(x_label)
-    ax.set_ylabel(y_label)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
+    _finish_curves(fig, ax, x_label, y_label, out)
 
 
 def save_cost_comparison(occupancy, true_cost, learned, out: str, demos=None, plans=None):

@@ -331,6 +331,20 @@ WALLS = [{'direction': d, 'steep': s, 'transpose': t} for d in (1, -1) for s in 
          for t in (False, True)]
 
 
+def plan_between_free_cells(rng, cost, n, inset):
+    """
+    Plan n queries between random free cells of ``cost``, batched.
+
+    Returns (cell pairs [n, 2, 2] as (row, col), starts, goals [n, 2] inside them at
+    least ``inset`` from their edges, the BatchPlan).
+    """
+    cells = np.argwhere(np.isfinite(cost))
+    picks = cells[rng.choice(len(cells), (n, 2))]
+    starts = picks[:, 0, ::-1] + rng.uniform(inset, 1 - inset, (n, 2))
+    goals = picks[:, 1, ::-1] + rng.uniform(inset, 1 - inset, (n, 2))
+    return picks, starts, goals, plan_many(cost[None], starts, goals, map_index=np.zeros(n, int))
+
+
 def test_the_issue_example_no_longer_slips_through_an_anti_diagonal_wall():
     cost = np.ones((16, 16))
     cost[np.arange(16), 15 - np.arange(16)] = np.inf
@@ -352,12 +366,8 @@ def test_staircase_walls_of_every_orientation_separate_their_sides(wall, thickne
     cost = diagonal_wall(size, thickness=thickness, **wall)
     sides, n = label(np.isfinite(cost))         # 4-connected free regions
     assert n == 2
-    rng = np.random.default_rng(3)
-    cells = np.argwhere(np.isfinite(cost))
-    picks = cells[rng.choice(len(cells), (40, 2))]
-    starts = picks[:, 0, ::-1] + rng.uniform(0.05, 0.95, (40, 2))
-    goals = picks[:, 1, ::-1] + rng.uniform(0.05, 0.95, (40, 2))
-    batch = plan_many(cost[None], starts, goals, map_index=np.zeros(40, int))
+    picks, starts, goals, batch = plan_between_free_cells(np.random.default_rng(3), cost, 40,
+                                                          0.05)
     for b, (p, q) in enumerate(picks):
         same = sides[tuple(p)] == sides[tuple(q)]
         if same:
@@ -383,11 +393,7 @@ def test_random_maps_with_diagonal_walls_reach_exactly_the_4_connected_regions()
                 if 0 <= r + k * dr < h and 0 <= c + k * dc < w:
                     cost[r + k * dr, c + k * dc] = np.inf
         regions, _ = label(np.isfinite(cost))
-        cells = np.argwhere(np.isfinite(cost))
-        picks = cells[rng.choice(len(cells), (10, 2))]
-        starts = picks[:, 0, ::-1] + rng.uniform(0.01, 0.99, (10, 2))
-        goals = picks[:, 1, ::-1] + rng.uniform(0.01, 0.99, (10, 2))
-        batch = plan_many(cost[None], starts, goals, map_index=np.zeros(10, int))
+        picks, starts, goals, batch = plan_between_free_cells(rng, cost, 10, 0.01)
         for b, (p, q) in enumerate(picks):
             reachable = regions[tuple(p)] == regions[tuple(q)]
             assert (batch.status[b] == 0) == reachable, (trial, p, q)
