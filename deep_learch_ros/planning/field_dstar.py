@@ -48,7 +48,8 @@ import numpy as np
 
 from .errors import (InvalidCostMapError, NoPathError, PointInObstacleError,
                      PointOutsideMapError)
-from .geometry import pad_cost, pinched, polyline_cost, segment_cost, validate_cost
+from .geometry import (closed_corners, pad_cost, pinched, polyline_cost, segment_cost,
+                       validate_cost)
 
 SQRT2 = math.sqrt(2.0)
 _SNAP = 1e-9
@@ -789,9 +790,12 @@ def _validate_points(points, costs, map_index, name) -> np.ndarray:
         raise PointInObstacleError(f'{name} ({pts[k, 0]:g}, {pts[k, 1]:g}) lies in an obstacle')
     # A corner between two diagonal obstacle cells is closed (see geometry.pinched).
     on_node = np.flatnonzero((x == fx) & (y == fy) & (fx > 0) & (fx < w) & (fy > 0) & (fy < h))
+    closed = {}
     for k in on_node:
-        m, i, j = map_index[k], fy[k], fx[k]
-        if pinched(np.where(np.isinf(costs[m, i - 1:i + 1, j - 1:j + 1]), np.inf, 1.0), 0, 0):
+        m = int(map_index[k])
+        if m not in closed:
+            closed[m] = closed_corners(costs[m])
+        if closed[m][fy[k], fx[k]]:
             raise PointInObstacleError(
                 f'{name} ({pts[k, 0]:g}, {pts[k, 1]:g}) lies on a corner between two '
                 'obstacle cells')

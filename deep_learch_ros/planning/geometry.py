@@ -77,6 +77,13 @@ def pinched(padded, i, j):
     return (a and d and not (b or c)) or (b and c and not (a or d))
 
 
+def closed_corners(cost: np.ndarray) -> np.ndarray:
+    """Return bool [H + 1, W + 1]: the corners of ``cost`` [H, W] that :func:`pinched` closes."""
+    wall = np.isinf(pad_cost(np.asarray(cost, dtype=np.float64)))
+    a, b, c, d = wall[:-1, :-1], wall[:-1, 1:], wall[1:, :-1], wall[1:, 1:]
+    return (a & d & ~b & ~c) | (b & c & ~a & ~d)
+
+
 @numba.njit(cache=True, nogil=True)
 def _at_pinched_corner(padded, x, y):
     """Whether the point (x, y) is a corner node closed by :func:`pinched`."""

@@ -13,6 +13,8 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import dijkstra
 
+from .geometry import closed_corners
+
 
 def corner_graph(cost: np.ndarray) -> sp.csr_matrix:
     """Undirected 8-connected corner graph of ``cost`` [H, W] as a CSR matrix."""
@@ -25,9 +27,7 @@ def corner_graph(cost: np.ndarray) -> sp.csr_matrix:
     # Vertical edges (i, j)-(i+1, j): cells (i, j-1) and (i, j).
     vert = np.minimum(padded[1:-1, :-1], padded[1:-1, 1:])
     diag = np.sqrt(2.0) * cost
-    wall = np.isinf(padded)
-    a, b, c, d = wall[:-1, :-1], wall[:-1, 1:], wall[1:, :-1], wall[1:, 1:]
-    closed = ((a & d & ~b & ~c) | (b & c & ~a & ~d)).ravel()
+    closed = closed_corners(cost).ravel()
     parts = [
         (node[:, :-1], node[:, 1:], horiz),
         (node[:-1, :], node[1:, :], vert),
