@@ -4,6 +4,7 @@ import os
 import signal
 import subprocess
 import sys
+import time
 
 from deep_learch_ros.install_paths import program
 from deep_learch_ros.learning.checkpoint import load_checkpoint
@@ -267,6 +268,69 @@ def test_learner_killed_mid_iteration_comes_back_with_all_its_input(tmp_path):
         graph.close()
         log.close()
     assert b'resuming from' in (tmp_path / 'learner.log').read_bytes()
+
+
+def _group_alive(pgid: int, wait: float = 2.0) -> bool:
+    # multiprocessing's resource tracker leaves once its last client is gone.
+    deadline = time.monotonic() + wait
+    while True:
+        try:
+            os.killpg(pgid, 0)
+        except ProcessLookupError:
+            return False
+        if time.monotonic() > deadline:
+            return True
+        time.sleep(0.1)
+
+
+def test_learner_stops_within_two_seconds_in_the_middle_of_an_iteration(tmp_path):
+    # Iterations of several seconds (launch escalates to SIGTERM 5 s after SIGINT): the
+    # learner abandons the one in progress, exits 0 with its training process gone, and
+    # the checkpoint holds the last finished iteration.
+    env = ros_env()
+    graph = RosGraph(domain_id=int(env['ROS_DOMAIN_ID']))
+    checkpoint = tmp_path / 'learner.pt'
+    args = [program('learner'), '--ros-args', '-p', 'model:=conv_only', '-p', 'width:=8',
+            '-p', 'inner_steps:=200', '-p', 'min_scenes:=3', '-p', 'train_threads:=1',
+            '-p', f'checkpoint:={checkpoint}']
+    log = open(tmp_path / 'learner.log', 'wb')
+    learner = subprocess.Popen(args, env=env, start_new_session=True, stdout=log,
+                               stderr=subprocess.STDOUT)
+    try:
+        node = graph.add(Node('source', context=graph.context))
+        status = StatusCache(node)
+        occ_pub = node.create_publisher(OccupancyGrid, 'occupancy', LATCHED)
+        demo_pub = node.create_publisher(PathMsg, 'demonstrations', DEMONSTRATIONS)
+        assert graph.spin_until(lambda: demo_pub.get_subscription_count() > 0, 90)
+        data = generate_dataset('fully_observable', 4, 5, params_with(16))
+        for k in range(data.n_scenes):
+            occ_pub.publish(make_grid(data.occupancy[k], 0.1, (0.0, 0.0), 'map',
+                                      Time(seconds=100 + k).to_msg()))
+        assert graph.spin_until(lambda: status.get('/learner', 'scenes') == data.n_scenes, 20)
+        for d in range(data.n_demos):
+            demo_pub.publish(make_path(0.1 * data.demo(d), 'map',
+                                       Time(seconds=100 + int(data.demo_scene[d])).to_msg()))
+        assert graph.spin_until(lambda: status.get('/learner', 'iteration') >= 1, 150), \
+            str(status.by_node)
+        # The next iteration starts at once and lasts as long as the first did.
+        first = status.get('/learner', 'iteration')
+        graph.spin_until(lambda: False, 1.0)
+        started = time.monotonic()
+        os.killpg(learner.pid, signal.SIGINT)        # SIGTERM takes the same path
+        code = learner.wait(timeout=30)
+        took = time.monotonic() - started
+        assert code == 0
+        assert took < 2.0, f'{took:.2f} s to stop'
+        assert not _group_alive(learner.pid), 'the training process outlived the node'
+        assert load_checkpoint(str(checkpoint))['iteration'] >= first
+        assert status.get('/learner', 'iteration') == first, 'the test needs longer iterations'
+    finally:
+        if learner.poll() is None:
+            os.killpg(learner.pid, signal.SIGINT)
+            learner.wait(timeout=30)
+        graph.close()
+        log.close()
+    assert b'training process died' not in (tmp_path / 'learner.log').read_bytes()
 
 
 def test_learner_keeps_a_corrupt_journal_and_checkpoint_aside(tmp_path):

@@ -16,8 +16,10 @@ status. A scene that arrives later gets its learned cost map at once, from the l
 iteration's weights. A training process that dies is started again (counted) and
 resumes from the checkpoint.
 
-``~/save`` writes a checkpoint (after the iteration in progress); the node also
-checkpoints on shutdown. With a ``checkpoint`` path, every accepted scene and every
+With a ``checkpoint`` path, the training process writes it after every iteration, and
+``~/save`` once more (after the iteration in progress). Shutdown takes under a second:
+an iteration in progress is abandoned, the file holds the last finished one. With a
+``checkpoint`` path, every accepted scene and every
 demonstration is appended to a journal (``<checkpoint stem>.journal``) as it arrives:
 a learner killed at any moment, SIGKILL included, restarts with all of its input and
 resumes from its last checkpoint, losing at most the iteration in progress.
@@ -58,6 +60,9 @@ from ..learning.trainer import network_from_checkpoint, predict_costs, TrainConf
 # scenes, where the fully convolutional network generalises and the others overfit.
 # Online, scenes keep arriving: fewer projection steps per iteration than offline.
 _TRAIN_DEFAULTS = TrainConfig(inner_steps=100)
+
+#: Seconds each step of the shutdown waits (the training process's answer, its exit).
+STOP_WAIT_S = 0.5
 
 
 def serialized_stamp_key(data: bytes) -> int:
@@ -354,6 +359,8 @@ class LearnerNode(Node):
             try:
                 answer = self._request(('step', scenes, demos, dropped, min_scenes))
             except TrainerDied as exc:
+                if self._stop.is_set():        # killed by shutdown(), on purpose
+                    return
                 self._restart_trainer(exc)
                 continue
             self._note_refusals(answer['counts'])
@@ -482,24 +489,37 @@ class LearnerNode(Node):
         with self.buffer.lock:
             self.buffer.journal.rewrite(self.buffer.live_records())
 
-    def stop_training(self):
+    def stop_training(self, timeout: float = 300.0):
         """Stop the loop after the iteration in progress; the training process stays."""
         self._stop.set()
         if self._worker.is_alive():
-            self._worker.join(timeout=300)
+            self._worker.join(timeout=timeout)
 
     def shutdown(self):
-        """Stop training after its iteration, checkpoint, end the training process."""
-        self.stop_training()
-        self.save()
-        if self._process is not None and self._process.is_alive():
-            try:
-                self._request(('stop',))
-            except TrainerDied:
-                pass
-            self._process.join(timeout=10)
-            if self._process.is_alive():
-                self._process.kill()
+        """
+        End training within about a second, whatever it is doing; nothing is lost.
+
+        An iteration in progress is abandoned (its training process killed): the
+        process wrote the checkpoint after the last finished iteration, atomically,
+        and the journal holds every input since. An idle process is asked to stop.
+        Launch sends SIGTERM 5 s after SIGINT, and one iteration can take longer.
+        """
+        self._stop.set()
+        process = self._process
+        if process is not None and process.is_alive():
+            if self._rpc_lock.acquire(timeout=0.1):       # idle between requests
+                try:
+                    self._conn.send(('stop',))
+                    self._conn.poll(STOP_WAIT_S)
+                except (EOFError, OSError):
+                    pass
+                finally:
+                    self._rpc_lock.release()
+                process.join(timeout=STOP_WAIT_S)
+            if process.is_alive():
+                process.kill()
+                process.join(timeout=STOP_WAIT_S)
+        self.stop_training(timeout=STOP_WAIT_S)
         if self.buffer.journal is not None:
             self.buffer.journal.close()
         self._process = None
