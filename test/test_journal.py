@@ -76,3 +76,10 @@ def test_rewrite_keeps_exactly_the_given_records(tmp_path):
     journal.close()
     assert read_journal(str(path)) == (RECORDS[2:] + [(DEMO, b'after')], 0)
     assert not (tmp_path / 'a.journal.tmp').exists()
+
+
+def test_a_journal_in_a_folder_not_made_yet_makes_it(tmp_path):
+    # The learner's checkpoint may name a folder that does not exist yet.
+    path = tmp_path / 'not' / 'yet' / 'a.journal'
+    _write(path, RECORDS[:2])
+    assert read_journal(str(path)) == (RECORDS[:2], 0)

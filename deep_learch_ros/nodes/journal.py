@@ -57,6 +57,8 @@ class Journal:
 
     def __init__(self, path: str):
         self.path = path
+        # The checkpoint's folder may not exist yet (save_checkpoint makes it too).
+        os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
         if not os.path.exists(path) or os.path.getsize(path) == 0:
             self._write_new(path, [])
         self._file = open(path, 'ab', buffering=0)
