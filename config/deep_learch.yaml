@@ -1,6 +1,12 @@
 # Defaults of every node of the graph (ros2 params format). `deep-learch-graph` and
-# launch/deep_learch.launch.py pass this file to each node.
-world_publisher:
+# launch/deep_learch.launch.py pass this file to each node. The keys are wildcards, so a
+# graph pushed into a namespace (/robot1/learner, ...) reads them all the same; each
+# value equals the node's code default (test_parameters checks) except the expert's.
+/**:
+  ros__parameters:
+    cost_max: 10.0                 # cost of grid value 99 (the cost mapping every node shares)
+
+/**/world_publisher:
   ros__parameters:
     dataset: fully_observable      # fully_observable | lidar | moving_object
     data_file: ""                  # read scenes from a data set .npz instead of drawing them
@@ -10,36 +16,33 @@ world_publisher:
     origin_x: 0.0
     origin_y: 0.0
     frame_id: map
-    cost_max: 10.0                 # cost of grid value 99 (the shared cost mapping)
     rate: 2.0                      # scenes per second; 0: only on ~/next
 
-# The expert: a planner on the true cost, in namespace /expert (service /expert/get_plan).
-/expert/planner:
+# The expert: the planner executable as node `expert` on the true cost, its service
+# remapped to expert/get_plan (the launch file and deep-learch-graph do so).
+/**/expert:
   ros__parameters:
-    cost_topic: /true_cost
-    cost_max: 10.0
-    unknown_cost: 5.0
-    cache_size: 64
+    cost_topic: true_cost
+    cache_size: 64                 # one scene's 20 demonstrations hit one cached search
 
-# The users' planner, on the learned cost map (service /get_plan).
-/planner:
+# The users' planner, on the learned cost map (service get_plan).
+/**/planner:
   ros__parameters:
     cost_topic: learned_costmap
-    cost_max: 10.0
     unknown_cost: 5.0
     cache_size: 16
 
-demonstrator:
+/**/demonstrator:
   ros__parameters:
     demos_per_scene: 20
     min_distance: 0.25             # fraction of the grid side
     max_redraws: 20
     min_subscribers: 1             # hold requests until the learner listens (volatile topic)
-    planner_service: /expert/get_plan
+    planner_service: expert/get_plan
     request_timeout: 10.0
     seed: 0
 
-learner:
+/**/learner:
   ros__parameters:
     # Deep-LEARCH settings (TrainConfig; `deep-learch train --help` says what each does).
     # The package's defaults: the measurements behind them are in the README.
@@ -74,7 +77,6 @@ learner:
     max_demos: 50000               # in all; beyond, the oldest scenes go (counted)
     max_pending: 5000              # demonstrations waiting for their scene
     pending_timeout: 10.0
-    cost_max: 10.0
     checkpoint: ""                 # e.g. learner.pt: written every iteration, resumed from on
                                    # start; learner.journal beside it keeps all input
     device: cpu                    # of the training process

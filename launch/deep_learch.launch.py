@@ -1,21 +1,53 @@
-"""Launch the whole graph on a ROS install: ros2 launch deep_learch_ros deep_learch.launch.py."""
+"""
+The whole graph on a ROS install: ``ros2 launch deep_learch_ros deep_learch.launch.py``.
 
-import os
+World, expert (the planner executable as node ``expert`` on ``true_cost``, serving
+``expert/get_plan``), demonstrator, learner and the users' planner (on
+``learned_costmap``, serving ``get_plan``). Every name is relative, so
+``namespace:=robot1`` moves the whole graph; a second graph in another namespace beside
+it neither hears nor answers the first. ``ros2 launch deep_learch_ros
+deep_learch.launch.py --show-args`` lists the arguments.
+"""
 
-from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
-from launch_ros.actions import Node
+from launch.actions import DeclareLaunchArgument, GroupAction
+from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
+from launch_ros.actions import Node, PushRosNamespace, SetParameter
+from launch_ros.substitutions import FindPackageShare
+
+ARGUMENTS = [
+    ('namespace', '', 'namespace of the whole graph (empty: the root)'),
+    ('use_sim_time', 'false', 'every node on /clock time'),
+    ('params_file',
+     PathJoinSubstitution([FindPackageShare('deep_learch_ros'), 'config', 'deep_learch.yaml']),
+     'parameter file (ros2 params format, /** keys) for every node'),
+    ('dataset', 'fully_observable', 'scenes: fully_observable | lidar | moving_object'),
+    ('model', 'conv_only', 'learner network: conv_only | conv_deconv | conv_deconv_linear'),
+    ('checkpoint', '', 'learner checkpoint file, resumed from and written every iteration '
+                       '(empty: none)'),
+    ('log_level', 'info', 'log level of every node: debug | info | warn | error'),
+]
 
 
 def generate_launch_description():
-    """Return the graph: world, expert planner, demonstrator, learner, users' planner."""
-    config = os.path.join(get_package_share_directory('deep_learch_ros'), 'config',
-                          'deep_learch.yaml')
-    return LaunchDescription([
-        Node(package='deep_learch_ros', executable='world_publisher', parameters=[config]),
-        Node(package='deep_learch_ros', executable='planner', namespace='expert',
-             parameters=[config]),
-        Node(package='deep_learch_ros', executable='demonstrator', parameters=[config]),
-        Node(package='deep_learch_ros', executable='learner', parameters=[config]),
-        Node(package='deep_learch_ros', executable='planner', parameters=[config]),
+    """Return the arguments and the five nodes, grouped under ``namespace``."""
+    arg = LaunchConfiguration
+    params = arg('params_file')
+    common = {'package': 'deep_learch_ros', 'output': 'screen',
+              'ros_arguments': ['--log-level', arg('log_level')]}
+    nodes = GroupAction([
+        PushRosNamespace(arg('namespace')),
+        SetParameter('use_sim_time', arg('use_sim_time')),
+        Node(executable='world_publisher', name='world_publisher',
+             parameters=[params, {'dataset': arg('dataset')}], **common),
+        Node(executable='planner', name='expert', parameters=[params],
+             remappings=[('get_plan', 'expert/get_plan'), ('plan', 'expert/plan')], **common),
+        Node(executable='demonstrator', name='demonstrator', parameters=[params], **common),
+        Node(executable='learner', name='learner',
+             parameters=[params, {'model': arg('model'), 'checkpoint': arg('checkpoint')}],
+             **common),
+        Node(executable='planner', name='planner', parameters=[params], **common),
     ])
+    return LaunchDescription(
+        [DeclareLaunchArgument(name, default_value=default, description=text)
+         for name, default, text in ARGUMENTS] + [nodes])

@@ -135,3 +135,27 @@ def test_a_bad_setting_at_start_up_ends_the_node_with_one_line(script, arg, mess
     assert proc.returncode == 2, proc.stderr[-2000:]
     lines = [line for line in proc.stderr.splitlines() if line.strip()]
     assert len(lines) == 1 and lines[0].startswith('error: ') and message in lines[0], lines
+
+
+def test_the_parameter_file_holds_every_code_default_under_wildcard_keys(graph):
+    # One home per setting: config/deep_learch.yaml repeats each node's code default
+    # (the expert's block alone differs, on purpose), and its keys are wildcards, so a
+    # node pushed into a namespace reads it.
+    import yaml
+    from deep_learch_ros.install_paths import share_file
+    with open(share_file('config', 'deep_learch.yaml')) as f:
+        blocks = {key: value['ros__parameters'] for key, value in yaml.safe_load(f).items()}
+    assert all(key.startswith('/**') for key in blocks), list(blocks)
+    nodes = {n.get_name(): n for n in graph.nodes if n.get_name() in NODES}
+    builtin = {'use_sim_time', 'start_type_description_service'}      # rclpy's own
+    defaults = {name: {p: node.get_parameter(p).value for p in node._parameters
+                       if p not in builtin} for name, node in nodes.items()}
+    shared = blocks.pop('/**')
+    expert = blocks.pop('/**/expert')
+    assert sorted(blocks) == sorted(f'/**/{name}' for name in NODES)
+    for name, declared in defaults.items():
+        in_file = dict(blocks[f'/**/{name}'])
+        in_file.update({k: v for k, v in shared.items() if k in declared})
+        assert in_file == declared, name
+    assert set(expert) <= set(defaults['planner'])
+    assert all(any(k in d for d in defaults.values()) for k in shared)

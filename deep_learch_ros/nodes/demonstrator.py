@@ -49,7 +49,7 @@ class Demonstrator(Node):
         self.declare_parameter('max_redraws', 20, ParameterDescriptor(
             description='pairs drawn again per scene when the planner finds no path',
             integer_range=[IntegerRange(from_value=0, to_value=10000, step=1)]))
-        self.declare_parameter('planner_service', '/expert/get_plan', ParameterDescriptor(
+        self.declare_parameter('planner_service', 'expert/get_plan', ParameterDescriptor(
             description='GetPlan service of a planner on true_cost', read_only=True))
         self.declare_parameter('request_timeout', 10.0, ParameterDescriptor(
             description='seconds before an unanswered request is sent again',

@@ -3,7 +3,8 @@
 
 There is no ``ros2 launch`` on PyPI, so this starts the same processes as
 ``launch/deep_learch.launch.py`` from the console scripts, each with the config file:
-world_publisher, the expert planner (namespace ``/expert``, on ``true_cost``), the
+world_publisher, the expert (the planner as node ``expert`` on ``true_cost``, serving
+``expert/get_plan``), the
 demonstrator, the learner and the users' planner (on ``learned_costmap``). It watches
 ``/diagnostics`` until the learner has done ``--iterations`` iterations, then asks the
 world for one more scene (held out: the learner has not trained on it), waits for its
@@ -34,8 +35,11 @@ from ..install_paths import program, share_file
 
 # The demonstrator waits for two subscribers on demonstrations: the learner and the
 # runner's watcher (demonstrations are volatile: made before both listen, one is lost).
-NODES = [('world_publisher', []), ('planner', ['-r', '__ns:=/expert']),
-         ('demonstrator', ['-p', 'min_subscribers:=2']), ('learner', []), ('planner', [])]
+#: (log name, program, arguments), as in launch/deep_learch.launch.py.
+EXPERT = ['-r', '__node:=expert', '-r', 'get_plan:=expert/get_plan', '-r', 'plan:=expert/plan']
+NODES = [('world_publisher', 'world_publisher', []), ('expert', 'planner', EXPERT),
+         ('demonstrator', 'demonstrator', ['-p', 'min_subscribers:=2']),
+         ('learner', 'learner', []), ('planner', 'planner', [])]
 
 
 def default_config() -> str:
@@ -86,10 +90,9 @@ def spin_until(node, predicate, timeout):
 def start_graph(config: str, env: dict, log_dir: str, extra=None):
     """Start the graph's processes; returns them (each in its own process group)."""
     procs = []
-    for name, args in NODES:
-        expert = '__ns:=/expert' in args
-        log = open(os.path.join(log_dir, f'{name}{"_expert" if expert else ""}.log'), 'w')
-        cmd = [program(name), '--ros-args', '--params-file', config, *args,
+    for name, executable, args in NODES:
+        log = open(os.path.join(log_dir, f'{name}.log'), 'w')
+        cmd = [program(executable), '--ros-args', '--params-file', config, *args,
                *(extra or {}).get(name, [])]
         procs.append(subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT,
                                       start_new_session=True))

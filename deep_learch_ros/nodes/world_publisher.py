@@ -58,7 +58,7 @@ class WorldPublisher(Node):
         self.declare_parameter('cost_max', 10.0, ParameterDescriptor(
             description='cost of grid value 99 (the shared linear cost mapping)',
             floating_point_range=_float_range(1e-6, 1e6), **ro))
-        self.declare_parameter('rate', 1.0, ParameterDescriptor(
+        self.declare_parameter('rate', 2.0, ParameterDescriptor(
             description='scenes per second; 0 publishes only on ~/next',
             floating_point_range=_float_range(0.0, 1000.0)))
         self.add_post_set_parameters_callback(self._on_parameters_set)
