@@ -11,10 +11,25 @@ export RMW_IMPLEMENTATION ?= rmw_fastrtps_cpp
 
 .PHONY: setup demo test bench clean
 
+# The upstream ROS 2 command line and launch tooling (ros2cli, launch, launch_testing),
+# offline wheels, where this machine has them: the launch tests use them, and skip
+# where they are absent.
+ROS2_TOOLCHAIN ?= ../shared/ros2-toolchain
+EXECUTABLES := world_publisher planner demonstrator learner deep-learch deep-learch-graph
+
 $(VENV)/.installed: requirements.txt setup.py setup.cfg package.xml
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --disable-pip-version-check -r requirements.txt
 	$(PY) -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation -e .
+	@# The venv as an ament prefix, as colcon lays out an install: the package's marker,
+	@# share/ (links to the source tree) and lib/deep_learch_ros/ (the console scripts),
+	@# so `ros2 launch deep_learch_ros ...` finds it with AMENT_PREFIX_PATH=.venv.
+	mkdir -p $(VENV)/share/ament_index/resource_index/packages $(VENV)/share/deep_learch_ros \
+	    $(VENV)/lib/deep_learch_ros
+	touch $(VENV)/share/ament_index/resource_index/packages/deep_learch_ros
+	ln -sfn $(CURDIR)/package.xml $(CURDIR)/config $(CURDIR)/launch $(VENV)/share/deep_learch_ros/
+	for exe in $(EXECUTABLES); do ln -sf ../../bin/$$exe $(VENV)/lib/deep_learch_ros/$$exe; done
+	if [ -f $(ROS2_TOOLCHAIN)/install.sh ]; then bash $(ROS2_TOOLCHAIN)/install.sh $(VENV); fi
 	touch $@
 
 setup: $(VENV)/.installed
