@@ -5,6 +5,8 @@
 /**:
   ros__parameters:
     cost_max: 10.0                 # cost of grid value 99 (the cost mapping every node shares)
+    autostart: true                # the lifecycle nodes (planners, learner) configure and
+                                   # activate themselves; false under a lifecycle_manager
 
 /**/world_publisher:
   ros__parameters:

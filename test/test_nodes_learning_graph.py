@@ -141,6 +141,44 @@ def test_learner_trains_publishes_and_pairs_strictly_by_stamp(graph, tmp_path):
     assert load_checkpoint(str(checkpoint))['iteration'] >= 2
 
 
+def test_learner_is_a_lifecycle_node_that_checkpoints_when_deactivated(graph, tmp_path):
+    from test_nodes_planner_world import _lifecycle
+    _world(graph)
+    _expert(graph)
+    graph.add(Demonstrator(context=graph.context, parameter_overrides=[
+        Parameter('demos_per_scene', value=6)]))
+    checkpoint = tmp_path / 'learner.pt'
+    learner = graph.add(LearnerNode(context=graph.context, parameter_overrides=LEARNER + [
+        Parameter('checkpoint', value=str(checkpoint)), Parameter('autostart', value=False)]))
+    probe = graph.add(Node('probe', context=graph.context))
+    learned = []
+    probe.create_subscription(OccupancyGrid, 'learned_costmap', learned.append, LATCHED)
+    trigger = probe.create_client(Trigger, '/world_publisher/next')
+    transition, state = _lifecycle(graph, probe, 'learner')
+    assert state() == 'unconfigured' and learner._process is None
+    assert transition('configure') and state() == 'inactive'
+    for _ in range(4):
+        graph.call(trigger, Trigger.Request())
+    # Inactive: the input is kept, nothing is trained or published.
+    assert graph.spin_until(lambda: learner.buffer.counts['received'] >= 20, 60)
+    graph.spin_until(lambda: False, 2.0)
+    assert learner.iteration == 0 and not learned and not checkpoint.exists()
+    assert transition('activate') and state() == 'active'
+    assert graph.spin_until(lambda: learner.iteration >= 2 and learned, 120), learner.state
+    assert transition('deactivate') and state() == 'inactive'
+    # The iteration in progress, if any, still finishes and is checkpointed; then none.
+    graph.spin_until(lambda: False, 8.0)
+    stopped = learner.iteration
+    assert load_checkpoint(str(checkpoint))['iteration'] == stopped
+    graph.spin_until(lambda: False, 4.0)
+    assert learner.iteration == stopped
+    process = learner._process
+    assert transition('cleanup') and state() == 'unconfigured'
+    assert not process.is_alive() and learner._process is None
+    assert transition('configure') and transition('activate')   # resumes from the file
+    assert graph.spin_until(lambda: learner.iteration > stopped, 120), learner.state
+
+
 @pytest.mark.parametrize('name, value, reason', [
     ('eta', 0.0, 'eta must be positive'),
     ('max_scenes', 0, 'max_scenes must be >= 1'),

@@ -79,6 +79,53 @@ def test_planner_answers_like_the_core_planner_on_a_latched_map(graph, cost_valu
         assert answer.plan.header.stamp == stamp
 
 
+def _lifecycle(graph, client_node, node_name):
+    """Return (transition(label) -> success, state() -> label) over the node's services."""
+    from lifecycle_msgs.msg import Transition
+    from lifecycle_msgs.srv import ChangeState, GetState
+    change = client_node.create_client(ChangeState, f'/{node_name}/change_state')
+    get = client_node.create_client(GetState, f'/{node_name}/get_state')
+    ids = {'configure': Transition.TRANSITION_CONFIGURE,
+           'activate': Transition.TRANSITION_ACTIVATE,
+           'deactivate': Transition.TRANSITION_DEACTIVATE,
+           'cleanup': Transition.TRANSITION_CLEANUP}
+
+    def transition(label):
+        request = ChangeState.Request()
+        request.transition.id = ids[label]
+        return graph.call(change, request, timeout=30).success
+
+    def state():
+        return graph.call(get, GetState.Request()).current_state.label
+    return transition, state
+
+
+def test_planner_is_a_lifecycle_node_a_manager_brings_up_and_down(graph, cost_values):
+    source = graph.add(Node('map_source', context=graph.context))
+    pub = source.create_publisher(OccupancyGrid, 'learned_costmap', LATCHED)
+    pub.publish(make_grid(cost_values, RESOLUTION, ORIGIN, 'map', Time(seconds=100).to_msg()))
+    planner = graph.add(PlannerNode(context=graph.context, parameter_overrides=[
+        Parameter('autostart', value=False)]))
+    transition, state = _lifecycle(graph, source, 'planner')
+    client = source.create_client(GetPlan, 'get_plan')
+    query = _request(make_pose(*_to_metres(1.5, 1.5)), make_pose(*_to_metres(20.5, 17.5)))
+    assert state() == 'unconfigured'
+    assert not client.wait_for_service(timeout_sec=1.0)      # nothing served yet
+    assert transition('configure') and state() == 'inactive'
+    assert graph.spin_until(lambda: planner.counts['maps'] == 1)
+    assert graph.call(client, query).plan.poses == []         # inactive: refused
+    assert planner.counts['refused_inactive'] == 1
+    assert transition('activate') and state() == 'active'
+    assert len(graph.call(client, query).plan.poses) > 1
+    assert transition('deactivate') and state() == 'inactive'
+    assert graph.call(client, query).plan.poses == []
+    assert transition('cleanup') and state() == 'unconfigured'
+    assert graph.spin_until(lambda: source.count_subscribers('/learned_costmap') == 0)
+    assert transition('configure') and transition('activate')  # and back up again
+    assert graph.spin_until(lambda: planner.counts['maps'] == 2)
+    assert len(graph.call(client, query).plan.poses) > 1
+
+
 def test_planner_refuses_what_it_cannot_answer_and_keeps_going(graph, cost_values):
     client_node = graph.add(Node('client', context=graph.context))
     planner = graph.add(PlannerNode(context=graph.context))

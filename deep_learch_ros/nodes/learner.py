@@ -40,7 +40,7 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import OccupancyGrid, Path
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.node import Node
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.serialization import deserialize_message, serialize_message
 from rclpy.task import Future
 from std_srvs.srv import Trigger
@@ -49,6 +49,7 @@ import torch
 from .conversions import cost_to_values, grid_values, GridMessageError, make_grid, stamp_key
 from .diagnostics import LEARNER_STATUS, make_status
 from .journal import DEMO, Journal, JournalError, read_journal, SCENE
+from .lifecycle import autostart, declare_autostart
 from .qos import DEMONSTRATIONS, EVERY_SCENE, LATCHED
 from .spin import run_node
 from .training_process import SceneRecord, trainer_main
@@ -211,8 +212,17 @@ class TrainerDied(RuntimeError):
     """The training process ended without answering."""
 
 
-class LearnerNode(Node):
-    """Deep-LEARCH in a training process; learned cost maps and diagnostics out."""
+class LearnerNode(LifecycleNode):
+    """
+    Deep-LEARCH in a training process; learned cost maps and diagnostics out.
+
+    A managed (lifecycle) node: ``configure`` subscribes, replays the journal and starts
+    the training process; ``activate`` starts training and publishing learned cost
+    maps; ``deactivate`` stops training after the iteration in progress (which the
+    training process checkpoints; input keeps arriving, journaled); ``cleanup`` ends
+    the training process and lets go of the data. ``autostart`` (default) configures
+    and activates at start-up.
+    """
 
     def __init__(self, **kwargs):
         super().__init__('learner', **kwargs)
@@ -257,27 +267,73 @@ class LearnerNode(Node):
         self._inference_net = None
         self._rpc_lock = threading.Lock()
         self._stop = threading.Event()
+        self._stop.set()                # no training until activated
+        self._worker = None
         self._size = None
         self._process = self._conn = None
+        self._active = False
+        self._entities = []             # what configure made and cleanup destroys
+        self.buffer = None
         torch.set_num_threads(1)        # inference only here: leave the cores to training
+        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.create_timer(1.0, self._tick)
+        declare_autostart(self)
+        autostart(self)
+
+    # ------------------------------------------------------------ lifecycle
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Subscribe, replay the journal, start the training process (not training yet)."""
         self.buffer = SceneBuffer(self.get_parameter('max_scenes').value,
                                   self.get_parameter('max_demos_per_scene').value,
                                   self.get_parameter('max_demos').value,
                                   self.get_parameter('max_pending').value,
                                   self.get_parameter('pending_timeout').value)
         self._cost_pub = self.create_publisher(OccupancyGrid, 'learned_costmap', LATCHED)
-        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         if self.checkpoint:
             self._resume()
-        self.create_subscription(OccupancyGrid, 'occupancy', self._on_occupancy,
-                                 EVERY_SCENE)
-        self.create_subscription(Path, 'demonstrations', self._on_demo, DEMONSTRATIONS,
-                                 raw=True)
-        self.create_service(Trigger, '~/save', self._on_save)
-        self.create_timer(1.0, self._tick)
+        self._entities = [
+            (self.destroy_publisher, self._cost_pub),
+            (self.destroy_subscription,
+             self.create_subscription(OccupancyGrid, 'occupancy', self._on_occupancy,
+                                      EVERY_SCENE)),
+            (self.destroy_subscription,
+             self.create_subscription(Path, 'demonstrations', self._on_demo,
+                                      DEMONSTRATIONS, raw=True)),
+            (self.destroy_service, self.create_service(Trigger, '~/save', self._on_save))]
         self._start_trainer()
-        self._worker = threading.Thread(target=self._train_loop, daemon=True)
+        self.state = 'configured: waiting to be activated'
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Train, and publish learned cost maps."""
+        self._active = True
+        self.state = 'waiting for scenes'
+        self._stop = threading.Event()          # the worker's own: a new one per activation
+        self._worker = threading.Thread(target=self._train_loop, args=(self._stop,),
+                                        daemon=True)
         self._worker.start()
+        self._publish_learned_cost(self.buffer.newest)
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Stop training after the iteration in progress (the training process saves it)."""
+        self._active = False
+        self._stop.set()
+        self.state = 'inactive'
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """End the training process, destroy subscriptions and publishers, drop the data."""
+        self.shutdown()
+        for destroy, entity in self._entities:
+            destroy(entity)
+        self._entities = []
+        self.state = 'unconfigured'             # configure starts a new buffer
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Let go of everything (from any state)."""
+        return self.on_cleanup(state)
 
     def _check_limits(self):
         for name, low in (('min_scenes', 1), ('max_scenes', 1), ('max_demos_per_scene', 1),
@@ -315,7 +371,8 @@ class LearnerNode(Node):
         self.buffer.add_demo(data, time.monotonic())
 
     def _tick(self):
-        self.buffer.expire(time.monotonic())
+        if self.buffer is not None:
+            self.buffer.expire(time.monotonic())
         self._publish_diagnostics()
 
     async def _on_save(self, request, response):
@@ -352,21 +409,21 @@ class LearnerNode(Node):
             except (EOFError, OSError) as exc:
                 raise TrainerDied(str(exc))
 
-    def _train_loop(self):
+    def _train_loop(self, stop: threading.Event):
         min_scenes = self.get_parameter('min_scenes').value
-        while not self._stop.is_set():
+        while not stop.is_set():
             scenes, demos, dropped = self.buffer.take_new()
             try:
                 answer = self._request(('step', scenes, demos, dropped, min_scenes))
             except TrainerDied as exc:
-                if self._stop.is_set():        # killed by shutdown(), on purpose
+                if stop.is_set():              # killed by shutdown(), on purpose
                     return
                 self._restart_trainer(exc)
                 continue
             self._note_refusals(answer['counts'])
             if answer['kind'] != 'row':
                 self.state = answer['reason']
-                self._stop.wait(0.5)           # waits, does not spin a core
+                stop.wait(0.5)                 # waits, does not spin a core
                 continue
             if answer['note']:
                 self.get_logger().info(answer['note'])
@@ -408,6 +465,8 @@ class LearnerNode(Node):
             self._inference_net = net
 
     def _publish_learned_cost(self, key):
+        if not self._active:
+            return
         with self.buffer.lock:
             scene = self.buffer.scenes.get(key)
         with self._inference_lock:
@@ -425,13 +484,16 @@ class LearnerNode(Node):
         self._cost_pub.publish(msg)
 
     def _publish_diagnostics(self):
-        counts = {**self.trainer_counts, **self.buffer.counts}
+        buffer = self.buffer
+        if buffer is None:                      # unconfigured since start-up
+            buffer = SceneBuffer(1, 1, 1, 0, 1.0)
+        counts = {**self.trainer_counts, **buffer.counts}
         counts['dropped_bad'] += self.trainer_counts['dropped_bad']
         values = {'iteration': self.iteration,
                   'val_loss': self.last_row.get('val_loss', float('nan')),
                   'iteration_finished_unix': self.last_row.get('finished_unix', 0.0),
-                  'pending': len(self.buffer.pending),
-                  'scenes_kept': len(self.buffer.scenes), 'demos_kept': self.buffer.n_demos,
+                  'pending': len(buffer.pending),
+                  'scenes_kept': len(buffer.scenes), 'demos_kept': buffer.n_demos,
                   'trainer_restarts': self.trainer_restarts, **counts}
         self._diag_pub.publish(make_status(self, LEARNER_STATUS, self.state == 'training',
                                            self.state, values))
@@ -492,7 +554,7 @@ class LearnerNode(Node):
     def stop_training(self, timeout: float = 300.0):
         """Stop the loop after the iteration in progress; the training process stays."""
         self._stop.set()
-        if self._worker.is_alive():
+        if self._worker is not None and self._worker.is_alive():
             self._worker.join(timeout=timeout)
 
     def shutdown(self):
@@ -520,14 +582,13 @@ class LearnerNode(Node):
                 process.kill()
                 process.join(timeout=STOP_WAIT_S)
         self.stop_training(timeout=STOP_WAIT_S)
-        if self.buffer.journal is not None:
+        if self.buffer is not None and self.buffer.journal is not None:
             self.buffer.journal.close()
         self._process = None
 
     def destroy_node(self):
         """Stop training first: the worker must not publish through destroyed handles."""
-        if self._process is not None:
-            self.shutdown()
+        self.shutdown()
         return super().destroy_node()
 
 

@@ -7,7 +7,14 @@ answer on ``plan``. Poses are in metres in the map's frame. A request whose
 ``start.header.stamp`` is zero plans on the newest map; otherwise on the cached map with
 that ``info.map_load_time`` (the last ``cache_size`` maps are kept). Any request it cannot
 answer (no map yet, unknown stamp, another frame, a start or goal off the map or in an
-obstacle, no path, a bad tolerance) gets an empty path and a logged reason.
+obstacle, no path, a bad tolerance, the node not active) gets an empty path and a
+logged reason.
+
+A managed (lifecycle) node, as nav2's planner_server: ``configure`` subscribes and
+creates the service, ``activate`` starts answering, ``deactivate`` refuses requests
+(counted as ``refused_inactive``), ``cleanup`` lets go of the maps. With ``autostart``
+(the default, for ``ros2 run``) it configures and activates itself; under a nav2
+``lifecycle_manager``, set ``autostart: false``.
 """
 
 from collections import OrderedDict
@@ -19,11 +26,12 @@ from nav_msgs.msg import OccupancyGrid, Path
 from nav_msgs.srv import GetPlan
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.callback_groups import ReentrantCallbackGroup
-from rclpy.node import Node
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 
 from .conversions import (grid_to_metres, grid_values, GridMessageError, make_path,
                           metres_to_grid, stamp_key, values_to_cost)
 from .diagnostics import make_status, PLANNER_STATUS
+from .lifecycle import autostart, declare_autostart
 from .qos import EVERY_SCENE, SERVICE_QUEUE
 from .spin import run_node
 from ..planning import plan, PlanningError
@@ -32,10 +40,10 @@ from ..planning import plan, PlanningError
 #: Why a request got an empty path, each counted as ``refused_<why>``: a bad
 #: tolerance, no map yet, no cached map of the start's stamp, a pose in another frame,
 #: or the core planner's refusal (off the map, in an obstacle, no path).
-REFUSALS = ('tolerance', 'no_map', 'stamp', 'frame', 'planning')
+REFUSALS = ('inactive', 'tolerance', 'no_map', 'stamp', 'frame', 'planning')
 
 
-class PlannerNode(Node):
+class PlannerNode(LifecycleNode):
     """Field D* over the newest (or a cached) cost map."""
 
     def __init__(self, **kwargs):
@@ -55,27 +63,68 @@ class PlannerNode(Node):
         self.declare_parameter('cache_size', 16, ParameterDescriptor(
             description='how many past cost maps to keep for stamped requests',
             integer_range=[IntegerRange(from_value=1, to_value=1000, step=1)]))
+        declare_autostart(self)
         self._lock = threading.Lock()
         self._maps = OrderedDict()          # map_load_time (ns) -> (msg, cost array)
         self._newest = None
+        self._active = False
+        self._entities = []                 # what configure made and cleanup destroys
         self.counts = {'maps': 0, 'bad_maps': 0, 'requests': 0, 'answered': 0, 'refused': 0,
                        **{f'refused_{why}': 0 for why in REFUSALS}}
+        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.create_timer(1.0, self._publish_diagnostics)
+        autostart(self)
+
+    # ------------------------------------------------------------ lifecycle
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Subscribe to the cost maps, create the plan publisher and the service."""
         group = ReentrantCallbackGroup()
         topic = self.get_parameter('cost_topic').value
         # A 50-deep transient_local reader: a planner (re)started late gets the writer's
         # recent maps, not only the newest, so stamped requests for them still plan.
-        self.create_subscription(OccupancyGrid, topic, self._on_map, EVERY_SCENE,
-                                 callback_group=group)
         self._plan_pub = self.create_publisher(Path, 'plan', 10)
-        self.create_service(GetPlan, 'get_plan', self._on_get_plan, qos_profile=SERVICE_QUEUE,
-                            callback_group=group)
-        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self.create_timer(1.0, self._publish_diagnostics)
+        self._entities = [
+            (self.destroy_subscription,
+             self.create_subscription(OccupancyGrid, topic, self._on_map, EVERY_SCENE,
+                                      callback_group=group)),
+            (self.destroy_publisher, self._plan_pub),
+            (self.destroy_service,
+             self.create_service(GetPlan, 'get_plan', self._on_get_plan,
+                                 qos_profile=SERVICE_QUEUE, callback_group=group))]
         self.get_logger().info(f'planning with Field D* on {self.resolve_topic_name(topic)}')
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Answer requests."""
+        self._active = True
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Refuse requests (with a reason) until activated again; maps keep arriving."""
+        self._active = False
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Destroy the subscription, publisher and service; forget the maps."""
+        self._active = False
+        for destroy, entity in self._entities:      # the node's own: out of its wait set
+            destroy(entity)
+        self._entities = []
+        with self._lock:
+            self._maps.clear()
+            self._newest = None
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Let go of everything (from any state)."""
+        return self.on_cleanup(state)
 
     def _publish_diagnostics(self):
-        state = 'planning' if self._newest is not None else 'waiting for a cost map'
-        self._diag_pub.publish(make_status(self, PLANNER_STATUS, self._newest is not None,
+        if not self._active:
+            state = 'inactive'
+        else:
+            state = 'planning' if self._newest is not None else 'waiting for a cost map'
+        self._diag_pub.publish(make_status(self, PLANNER_STATUS, state == 'planning',
                                            state, {'cached_maps': len(self._maps),
                                                    **self.counts}))
 
@@ -107,6 +156,9 @@ class PlannerNode(Node):
 
     def _on_get_plan(self, request, response):
         self.counts['requests'] += 1
+        if not self._active:
+            return self._refuse(response, 'inactive', 'the planner is not active '
+                                '(lifecycle: configure and activate it)')
         tolerance = float(request.tolerance)
         if not math.isfinite(tolerance) or tolerance < 0:
             return self._refuse(response, 'tolerance',
