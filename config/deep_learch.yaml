@@ -39,6 +39,7 @@
     demos_per_scene: 20
     min_distance: 0.25             # fraction of the grid side
     max_redraws: 20
+    max_queued: 2000               # requests waiting, at most (the oldest dropped, counted)
     min_subscribers: 1             # hold requests until the learner listens (volatile topic)
     planner_service: expert/get_plan
     request_timeout: 10.0

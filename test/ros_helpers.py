@@ -8,13 +8,16 @@ import rclpy
 from rclpy.context import Context
 from rclpy.executors import MultiThreadedExecutor
 
-# Each test gets a fresh domain id, offset by process so parallel runs never meet.
-_DOMAINS = itertools.count(1 + (os.getpid() % 40) * 5)
+# Each test gets a fresh domain id: the ones after the caller's ROS_DOMAIN_ID, within
+# 1..101 (ROS's advice on Linux, where higher ids can clash with ephemeral ports). Two
+# runs started with ids far apart do not meet.
+_CALLER = int(os.environ.get('ROS_DOMAIN_ID') or 0)
+_DOMAINS = itertools.count(1)
 
 
 def next_domain_id() -> int:
-    """Return a domain id no other test of this run uses (1..232)."""
-    return 1 + next(_DOMAINS) % 232
+    """Return the next domain id after the caller's, wrapping within 1..101."""
+    return 1 + (_CALLER + next(_DOMAINS) - 1) % 101
 
 
 class RosGraph:

@@ -1,8 +1,9 @@
 """The ament flake8 linter over the package, tests and benchmarks."""
 
 from pathlib import Path
+import subprocess
+import sys
 
-from ament_flake8.main import main_with_errors
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -12,6 +13,10 @@ CHECKED = ['deep_learch_ros', 'test', 'bench', 'launch', 'setup.py']
 @pytest.mark.flake8
 @pytest.mark.linter
 def test_flake8():
+    # In a fresh interpreter: flake8 forks its workers, and a fork of this process (DDS
+    # and torch threads running by now) crashed them (segfaults in their GC).
     paths = [str(ROOT / p) for p in CHECKED if (ROOT / p).exists()]
-    rc, errors = main_with_errors(argv=paths)
-    assert rc == 0, f'Found {len(errors)} code style errors / warnings:\n' + '\n'.join(errors)
+    code = 'import sys; from ament_flake8.main import main; sys.exit(main(sys.argv[1:]))'
+    proc = subprocess.run([sys.executable, '-c', code, *paths], capture_output=True,
+                          text=True, timeout=600)
+    assert proc.returncode == 0, 'code style errors / warnings:\n' + proc.stdout[-6000:]

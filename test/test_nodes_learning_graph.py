@@ -179,6 +179,28 @@ def test_learner_is_a_lifecycle_node_that_checkpoints_when_deactivated(graph, tm
     assert graph.spin_until(lambda: learner.iteration > stopped, 120), learner.state
 
 
+def test_learner_saves_on_request_without_a_checkpoint_parameter(graph, tmp_path,
+                                                                 monkeypatch):
+    monkeypatch.setenv('ROS_HOME', str(tmp_path / 'ros_home'))
+    _world(graph)
+    _expert(graph)
+    graph.add(Demonstrator(context=graph.context, parameter_overrides=[
+        Parameter('demos_per_scene', value=6)]))
+    learner = graph.add(LearnerNode(context=graph.context, parameter_overrides=LEARNER))
+    probe = graph.add(Node('probe', context=graph.context))
+    save = probe.create_client(Trigger, '/learner/save')
+    answer = graph.call(save, Trigger.Request(), timeout=60)
+    assert not answer.success and 'no iteration' in answer.message
+    trigger = probe.create_client(Trigger, '/world_publisher/next')
+    for _ in range(4):
+        graph.call(trigger, Trigger.Request())
+    assert graph.spin_until(lambda: learner.iteration >= 1, 120), learner.state
+    answer = graph.call(save, Trigger.Request(), timeout=60)
+    expected = tmp_path / 'ros_home' / 'deep_learch_ros' / 'learner.pt'
+    assert answer.success and str(expected) in answer.message
+    assert load_checkpoint(str(expected))['iteration'] >= 1
+
+
 @pytest.mark.parametrize('name, value, reason', [
     ('eta', 0.0, 'eta must be positive'),
     ('max_scenes', 0, 'max_scenes must be >= 1'),
@@ -412,6 +434,23 @@ def test_demonstrator_waits_out_a_planner_restart_and_skips_no_scene(graph):
     assert graph.spin_until(lambda: demonstrator.counts['published'] == 12, 60), \
         demonstrator.counts
     assert demonstrator.counts['given_up'] == 0
+
+
+def test_demonstrator_queue_is_bounded_while_nobody_listens(graph):
+    world = _world(graph)
+    demonstrator = graph.add(Demonstrator(context=graph.context, parameter_overrides=[
+        Parameter('demos_per_scene', value=20), Parameter('max_queued', value=30)]))
+    probe = graph.add(Node('probe', context=graph.context))
+    trigger = probe.create_client(Trigger, '/world_publisher/next')
+    for _ in range(5):
+        graph.call(trigger, Trigger.Request())
+    assert graph.spin_until(lambda: demonstrator.counts['scenes'] == 5, 20)
+    assert world.scene_index == 5
+    # No learner: nothing is sent; 100 pairs drawn (some maybe given up), 30 kept.
+    drawn = 100 - demonstrator.counts['given_up']
+    assert len(demonstrator._queue) == 30
+    assert demonstrator.counts['queue_dropped'] == drawn - 30
+    assert demonstrator.counts['requested'] == 0
 
 
 def test_whole_graph_learns_validation_loss_falls_over_iterations(tmp_path):

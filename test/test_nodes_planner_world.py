@@ -136,8 +136,16 @@ def test_planner_refuses_what_it_cannot_answer_and_keeps_going(graph, cost_value
     stamp = Time(seconds=7).to_msg()
     pub.publish(make_grid(cost_values, RESOLUTION, ORIGIN, 'map', stamp))
     assert graph.spin_until(lambda: planner.counts['maps'] == 1)
+    # The reason reaches /rosout in the API's units, metres (the log is throttled: 2 s).
+    from rcl_interfaces.msg import Log
+    logs = []
+    client_node.create_subscription(Log, '/rosout', logs.append, 100)
+    graph.spin_until(lambda: False, 2.1)
+    assert graph.call(client, _request(make_pose(*_to_metres(-5, 1)), ok_goal)).plan.poses == []
+    said = 'start (-5.500, 2.500) m outside the map [-3.000, 9.000] x [2.000, 12.000] m'
+    assert graph.spin_until(lambda: any(said in m.msg for m in logs), 5), \
+        [m.msg for m in logs]
     bad = [
-        _request(make_pose(*_to_metres(-5, 1)), ok_goal),                   # off the map
         _request(ok_start, make_pose(*_to_metres(10.5, 10.5))),             # in the wall
         _request(make_pose(*_to_metres(1, 1), 'odom'), ok_goal),      # another frame
         _request(make_pose(*_to_metres(1, 1), stamp=Time(seconds=8).to_msg()), ok_goal),
@@ -147,6 +155,7 @@ def test_planner_refuses_what_it_cannot_answer_and_keeps_going(graph, cost_value
     for req in bad:
         assert graph.call(client, req).plan.poses == []
     assert planner.counts['refused'] == 7
+    assert planner.counts['refused_planning'] == 2
     # A stamped request for the cached map, and a plain one, are answered.
     stamped = _request(make_pose(*_to_metres(1, 1), stamp=stamp), ok_goal)
     assert len(graph.call(client, stamped).plan.poses) > 1

@@ -159,3 +159,23 @@ def test_the_parameter_file_holds_every_code_default_under_wildcard_keys(graph):
         assert in_file == declared, name
     assert set(expert) <= set(defaults['planner'])
     assert all(any(k in d for d in defaults.values()) for k in shared)
+
+
+@pytest.mark.parametrize('name, text, value', [('rate', '1', 1.0), ('resolution', '2', 2.0)])
+def test_a_whole_number_for_a_double_parameter_is_that_double(name, text, value):
+    # `-p rate:=1` is an integer to rcl; rclpy alone refuses it and the node ends.
+    g = RosGraph()
+    try:
+        node = WorldPublisher(context=g.context, cli_args=['--ros-args', '-p',
+                                                           f'{name}:={text}'])
+        assert node.get_parameter(name).value == value
+        assert isinstance(node.get_parameter(name).value, float)
+        node.destroy_node()
+    finally:
+        g.close()
+    with pytest.raises(Exception):                 # not a number: still refused
+        g = RosGraph()
+        try:
+            WorldPublisher(context=g.context, cli_args=['--ros-args', '-p', f'{name}:=abc'])
+        finally:
+            g.close()

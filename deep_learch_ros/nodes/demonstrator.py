@@ -11,7 +11,9 @@ stamped with the scene's ``map_load_time``. A pair with no path is drawn again (
 while the planner is unavailable, requests wait and are retried with a growing backoff,
 and nothing is skipped without a count and a log line. Demonstrations are volatile, so
 requests also wait while fewer than ``min_subscribers`` subscriptions on
-``demonstrations`` are matched (a learner still starting, or restarting, loses none).
+``demonstrations`` are matched (a learner still starting, or restarting, loses none);
+at most ``max_queued`` wait (beyond, the oldest are dropped and counted: a graph with
+nobody listening does not grow without bound).
 """
 
 from collections import deque, OrderedDict
@@ -25,6 +27,7 @@ from rclpy.node import Node
 
 from .conversions import (grid_to_metres, grid_values, GridMessageError, LETHAL, stamp_key)
 from .diagnostics import DEMONSTRATOR_STATUS, make_status
+from .parameters import declare
 from .qos import DEMONSTRATIONS, EVERY_SCENE
 from .spin import run_node
 from ..worlds.demonstrations import draw_pairs
@@ -35,33 +38,37 @@ class Demonstrator(Node):
 
     def __init__(self, **kwargs):
         super().__init__('demonstrator', **kwargs)
-        self.declare_parameter('demos_per_scene', 20, ParameterDescriptor(
+        declare(self, 'demos_per_scene', 20, ParameterDescriptor(
             description='demonstrations asked for per scene',
             integer_range=[IntegerRange(from_value=1, to_value=1000, step=1)]))
-        self.declare_parameter('min_distance', 0.25, ParameterDescriptor(
+        declare(self, 'min_distance', 0.25, ParameterDescriptor(
             description='least start-goal distance, a fraction of the grid side',
             floating_point_range=[FloatingPointRange(from_value=0.0, to_value=0.9,
                                                      step=0.0)]))
-        self.declare_parameter('min_subscribers', 1, ParameterDescriptor(
+        declare(self, 'min_subscribers', 1, ParameterDescriptor(
             description='ask for paths only while at least this many subscriptions on '
                         'demonstrations are matched (volatile: unheard ones are lost)',
             integer_range=[IntegerRange(from_value=0, to_value=100, step=1)]))
-        self.declare_parameter('max_redraws', 20, ParameterDescriptor(
+        declare(self, 'max_queued', 2000, ParameterDescriptor(
+            description='requests waiting to be sent, at most (beyond: the oldest are '
+                        'dropped, counted as queue_dropped)',
+            integer_range=[IntegerRange(from_value=1, to_value=1000000, step=1)]))
+        declare(self, 'max_redraws', 20, ParameterDescriptor(
             description='pairs drawn again per scene when the planner finds no path',
             integer_range=[IntegerRange(from_value=0, to_value=10000, step=1)]))
-        self.declare_parameter('planner_service', 'expert/get_plan', ParameterDescriptor(
+        declare(self, 'planner_service', 'expert/get_plan', ParameterDescriptor(
             description='GetPlan service of a planner on true_cost', read_only=True))
-        self.declare_parameter('request_timeout', 10.0, ParameterDescriptor(
+        declare(self, 'request_timeout', 10.0, ParameterDescriptor(
             description='seconds before an unanswered request is sent again',
             floating_point_range=[FloatingPointRange(from_value=0.1, to_value=600.0,
                                                      step=0.0)]))
-        self.declare_parameter('seed', 0, ParameterDescriptor(
+        declare(self, 'seed', 0, ParameterDescriptor(
             description='seed of the start/goal draws', read_only=True,
             integer_range=[IntegerRange(from_value=0, to_value=2 ** 31 - 1, step=1)]))
         self.rng = np.random.default_rng(self.get_parameter('seed').value)
         self.counts = {'scenes': 0, 'requested': 0, 'published': 0, 'no_path': 0,
                        'redrawn': 0, 'given_up': 0, 'retries': 0, 'bad_maps': 0,
-                       'unpaired_dropped': 0}
+                       'unpaired_dropped': 0, 'queue_dropped': 0}
         self._unpaired = OrderedDict()      # stamp -> {'occupancy': msg, 'true_cost': msg}
         self._scenes = OrderedDict()        # stamp -> scene record
         self._queue = deque()               # (stamp, start, goal, tries) waiting to be sent
@@ -135,6 +142,15 @@ class Demonstrator(Node):
                 self._queue.append((key, start, goal, 0))
             else:
                 self.counts['given_up'] += 1
+        limit = self.get_parameter('max_queued').value
+        if len(self._queue) > limit:
+            dropped = len(self._queue) - limit
+            for _ in range(dropped):
+                self._queue.popleft()
+            self.counts['queue_dropped'] += dropped
+            self.get_logger().warning(
+                f'{dropped} requests dropped: {limit} wait already (is anybody listening on '
+                f'{self._pub.topic_name}?)', throttle_duration_sec=10.0)
 
     # ----------------------------------------------------------- requests
     def _pump(self):

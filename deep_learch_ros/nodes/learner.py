@@ -50,6 +50,7 @@ from .conversions import cost_to_values, grid_values, GridMessageError, make_gri
 from .diagnostics import LEARNER_STATUS, make_status
 from .journal import DEMO, Journal, JournalError, read_journal, SCENE
 from .lifecycle import autostart, declare_autostart
+from .parameters import declare
 from .qos import DEMONSTRATIONS, EVERY_SCENE, LATCHED
 from .spin import run_node
 from .training_process import SceneRecord, trainer_main
@@ -228,30 +229,30 @@ class LearnerNode(LifecycleNode):
         super().__init__('learner', **kwargs)
         for f in fields(TrainConfig):
             default = getattr(_TRAIN_DEFAULTS, f.name)
-            self.declare_parameter(f.name, default, ParameterDescriptor(
+            declare(self, f.name, default, ParameterDescriptor(
                 description=f'Deep-LEARCH setting: {f.metadata["help"]}', read_only=True))
         ro = {'read_only': True}
-        self.declare_parameter('min_scenes', 8, ParameterDescriptor(
+        declare(self, 'min_scenes', 8, ParameterDescriptor(
             description='scenes with demonstrations needed before training starts', **ro))
-        self.declare_parameter('max_scenes', 2000, ParameterDescriptor(
+        declare(self, 'max_scenes', 2000, ParameterDescriptor(
             description='scenes kept (the oldest dropped, counted)', **ro))
-        self.declare_parameter('max_demos_per_scene', 200, ParameterDescriptor(
+        declare(self, 'max_demos_per_scene', 200, ParameterDescriptor(
             description='demonstrations kept per scene (more are dropped, counted)', **ro))
-        self.declare_parameter('max_demos', 50000, ParameterDescriptor(
+        declare(self, 'max_demos', 50000, ParameterDescriptor(
             description='demonstrations kept in all (beyond: the oldest scenes are dropped '
                         'with theirs, counted)', **ro))
-        self.declare_parameter('max_pending', 5000, ParameterDescriptor(
+        declare(self, 'max_pending', 5000, ParameterDescriptor(
             description='demonstrations held while their scene is unknown', **ro))
-        self.declare_parameter('pending_timeout', 10.0, ParameterDescriptor(
+        declare(self, 'pending_timeout', 10.0, ParameterDescriptor(
             description='seconds a demonstration waits for its scene', **ro))
-        self.declare_parameter('cost_max', 10.0, ParameterDescriptor(
+        declare(self, 'cost_max', 10.0, ParameterDescriptor(
             description='cost of grid value 99 (the shared linear cost mapping)', **ro))
-        self.declare_parameter('checkpoint', '', ParameterDescriptor(
+        declare(self, 'checkpoint', '', ParameterDescriptor(
             description='checkpoint file: resumed from on start, written on ~/save and '
                         'shutdown; its .journal keeps all input (empty: neither)', **ro))
-        self.declare_parameter('device', 'cpu', ParameterDescriptor(
+        declare(self, 'device', 'cpu', ParameterDescriptor(
             description='torch device of the training process: cpu, cuda or auto', **ro))
-        self.declare_parameter('train_threads', 0, ParameterDescriptor(
+        declare(self, 'train_threads', 0, ParameterDescriptor(
             description='torch threads of the training process (0: torch default)', **ro))
         values = {f.name: self.get_parameter(f.name).value for f in fields(TrainConfig)}
         self.config = TrainConfig.from_dict(values)       # ValueError: refuse to start
@@ -383,7 +384,7 @@ class LearnerNode(LifecycleNode):
         path = await done
         response.success = path is not None
         response.message = (f'saved {path}' if path else
-                            'nothing to save (no checkpoint path or no training yet)')
+                            'nothing to save (no iteration finished yet)')
         return response
 
     # --------------------------------------------------- training process
@@ -503,20 +504,34 @@ class LearnerNode(LifecycleNode):
         """Return the journal's path: the checkpoint's, with the suffix ``.journal``."""
         return os.path.splitext(self.checkpoint)[0] + '.journal'
 
+    def save_path(self) -> str:
+        """
+        Return where ``~/save`` writes.
+
+        The ``checkpoint`` parameter, or without one
+        ``$ROS_HOME/deep_learch_ros/<node's full name>.pt`` (ROS_HOME: ``~/.ros``).
+        """
+        if self.checkpoint:
+            return self.checkpoint
+        home = os.environ.get('ROS_HOME') or os.path.join(os.path.expanduser('~'), '.ros')
+        name = self.get_fully_qualified_name().strip('/').replace('/', '__')
+        return os.path.join(home, 'deep_learch_ros', f'{name}.pt')
+
     def save(self):
         """Write the checkpoint (after the iteration in progress); returns the path or None."""
-        if not self.checkpoint or self._process is None:
+        if self._process is None:
             return None
+        path = self.save_path()
         try:
-            answer = self._request(('save', self.checkpoint))
+            answer = self._request(('save', path))
         except TrainerDied as exc:
             self.get_logger().error(f'checkpoint not written: training process died ({exc})')
             return None
         if answer['kind'] != 'saved':
             return None
-        self.get_logger().info(f'checkpoint written to {self.checkpoint} '
+        self.get_logger().info(f'checkpoint written to {path} '
                                f'(iteration {answer["iteration"]})')
-        return self.checkpoint
+        return path
 
     def _resume(self):
         """Report the checkpoint, replay the journal, then keep appending to it."""

@@ -32,9 +32,11 @@ from .conversions import (grid_to_metres, grid_values, GridMessageError, make_pa
                           metres_to_grid, stamp_key, values_to_cost)
 from .diagnostics import make_status, PLANNER_STATUS
 from .lifecycle import autostart, declare_autostart
+from .parameters import declare
 from .qos import EVERY_SCENE, SERVICE_QUEUE
 from .spin import run_node
 from ..planning import plan, PlanningError
+from ..planning.errors import NoPathError, PointOutsideMapError
 
 
 #: Why a request got an empty path, each counted as ``refused_<why>``: a bad
@@ -48,19 +50,19 @@ class PlannerNode(LifecycleNode):
 
     def __init__(self, **kwargs):
         super().__init__('planner', **kwargs)
-        self.declare_parameter('cost_topic', 'learned_costmap', ParameterDescriptor(
+        declare(self, 'cost_topic', 'learned_costmap', ParameterDescriptor(
             description='cost map topic (nav_msgs/OccupancyGrid) to plan on', read_only=True))
         # Ranges in the descriptors: rclpy refuses a value outside them, at start-up
         # (the node exits with the reason) and when set later (the old value stays).
-        self.declare_parameter('cost_max', 10.0, ParameterDescriptor(
+        declare(self, 'cost_max', 10.0, ParameterDescriptor(
             description='cost of grid value 99 (the shared linear cost mapping)',
             floating_point_range=[FloatingPointRange(from_value=1e-6, to_value=1e6,
                                                      step=0.0)]))
-        self.declare_parameter('unknown_cost', 5.0, ParameterDescriptor(
+        declare(self, 'unknown_cost', 5.0, ParameterDescriptor(
             description='cost of an unknown (-1) cell; a negative value makes it lethal',
             floating_point_range=[FloatingPointRange(from_value=-1.0, to_value=1e6,
                                                      step=0.0)]))
-        self.declare_parameter('cache_size', 16, ParameterDescriptor(
+        declare(self, 'cache_size', 16, ParameterDescriptor(
             description='how many past cost maps to keep for stamped requests',
             integer_range=[IntegerRange(from_value=1, to_value=1000, step=1)]))
         declare_autostart(self)
@@ -147,12 +149,30 @@ class PlannerNode(LifecycleNode):
                 self._maps.popitem(last=False)
             self.counts['maps'] += 1
 
-    def _refuse(self, response, why: str, reason: str):
+    def _refuse(self, response, why: str, reason: str, routine: bool = False):
         self.counts['refused'] += 1
         self.counts[f'refused_{why}'] += 1
-        self.get_logger().warning(f'no plan: {reason}', throttle_duration_sec=2.0)
+        # No path between two free points is a routine answer (the expert gets random
+        # pairs): counted in /diagnostics, logged at debug; the rest is the caller's error.
+        log = self.get_logger().debug if routine else self.get_logger().warning
+        log(f'no plan: {reason}', throttle_duration_sec=2.0)
         response.plan = Path()
         return response
+
+    @staticmethod
+    def _in_metres(exc: PlanningError, info, points: dict) -> str:
+        """Say what the core planner refused in the API's units: metres, map frame."""
+        x0, y0 = info.origin.position.x, info.origin.position.y
+        x1, y1 = x0 + info.width * info.resolution, y0 + info.height * info.resolution
+        if isinstance(exc, PointOutsideMapError):
+            off = {n: p for n, p in points.items()
+                   if not (x0 <= p[0] <= x1 and y0 <= p[1] <= y1)} or points
+            where = ', '.join(f'{n} ({x:.3f}, {y:.3f}) m' for n, (x, y) in off.items())
+            return f'{where} outside the map [{x0:.3f}, {x1:.3f}] x [{y0:.3f}, {y1:.3f}] m'
+        where = ', '.join(f'{name} ({x:.3f}, {y:.3f}) m' for name, (x, y) in points.items())
+        if isinstance(exc, NoPathError):
+            return f'{where}: no path between them on this cost map'
+        return f'{where}: {exc} (cell units, resolution {info.resolution} m)'
 
     def _on_get_plan(self, request, response):
         self.counts['requests'] += 1
@@ -179,14 +199,15 @@ class PlannerNode(LifecycleNode):
                 return self._refuse(response, 'frame',
                                     f'{name} is in frame {pose.header.frame_id!r}, '
                                     f'the map in {frame!r}')
-        start = metres_to_grid(msg.info, request.start.pose.position.x,
-                               request.start.pose.position.y)
-        goal = metres_to_grid(msg.info, request.goal.pose.position.x,
-                              request.goal.pose.position.y)
+        info = msg.info
+        points = {name: (pose.pose.position.x, pose.pose.position.y)
+                  for name, pose in (('start', request.start), ('goal', request.goal))}
         try:
-            result = plan(cost, start, goal)
+            result = plan(cost, metres_to_grid(info, *points['start']),
+                          metres_to_grid(info, *points['goal']))
         except PlanningError as exc:
-            return self._refuse(response, 'planning', str(exc))
+            return self._refuse(response, 'planning', self._in_metres(exc, info, points),
+                                routine=isinstance(exc, NoPathError))
         response.plan = make_path(grid_to_metres(msg.info, result.path), frame,
                                   msg.info.map_load_time)
         self.counts['answered'] += 1

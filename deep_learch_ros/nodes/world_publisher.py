@@ -18,6 +18,7 @@ from std_srvs.srv import Trigger
 
 from .conversions import cost_to_values, make_grid
 from .diagnostics import make_status, WORLD_STATUS
+from .parameters import declare
 from .qos import EVERY_SCENE
 from .spin import run_node
 from ..worlds import DatasetError, KINDS, load_dataset, make_scene
@@ -34,31 +35,31 @@ class WorldPublisher(Node):
     def __init__(self, **kwargs):
         super().__init__('world_publisher', **kwargs)
         ro = {'read_only': True}
-        self.declare_parameter('dataset', 'fully_observable', ParameterDescriptor(
+        declare(self, 'dataset', 'fully_observable', ParameterDescriptor(
             description=f'data set type: {", ".join(KINDS)}', **ro))
-        self.declare_parameter('data_file', '', ParameterDescriptor(
+        declare(self, 'data_file', '', ParameterDescriptor(
             description='read scenes from this data set .npz instead of drawing them', **ro))
-        self.declare_parameter('size', 32, ParameterDescriptor(
+        declare(self, 'size', 32, ParameterDescriptor(
             description='grid side in cells, for drawn scenes',
             integer_range=[IntegerRange(from_value=8, to_value=1024, step=1)], **ro))
-        self.declare_parameter('seed', 0, ParameterDescriptor(
+        declare(self, 'seed', 0, ParameterDescriptor(
             description='scene seed', integer_range=[IntegerRange(
                 from_value=0, to_value=2 ** 31 - 1, step=1)], **ro))
-        self.declare_parameter('resolution', 0.1, ParameterDescriptor(
+        declare(self, 'resolution', 0.1, ParameterDescriptor(
             description='metres per cell', floating_point_range=_float_range(1e-4, 100.0),
             **ro))
-        self.declare_parameter('origin_x', 0.0, ParameterDescriptor(
+        declare(self, 'origin_x', 0.0, ParameterDescriptor(
             description='map origin x in metres', floating_point_range=_float_range(-1e6, 1e6),
             **ro))
-        self.declare_parameter('origin_y', 0.0, ParameterDescriptor(
+        declare(self, 'origin_y', 0.0, ParameterDescriptor(
             description='map origin y in metres', floating_point_range=_float_range(-1e6, 1e6),
             **ro))
-        self.declare_parameter('frame_id', 'map', ParameterDescriptor(
+        declare(self, 'frame_id', 'map', ParameterDescriptor(
             description='frame of the grids', **ro))
-        self.declare_parameter('cost_max', 10.0, ParameterDescriptor(
+        declare(self, 'cost_max', 10.0, ParameterDescriptor(
             description='cost of grid value 99 (the shared linear cost mapping)',
             floating_point_range=_float_range(1e-6, 1e6), **ro))
-        self.declare_parameter('rate', 2.0, ParameterDescriptor(
+        declare(self, 'rate', 2.0, ParameterDescriptor(
             description='scenes per second; 0 publishes only on ~/next',
             floating_point_range=_float_range(0.0, 1000.0)))
         self.add_post_set_parameters_callback(self._on_parameters_set)
