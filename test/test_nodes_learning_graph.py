@@ -343,12 +343,17 @@ def _group_alive(pgid: int, wait: float = 2.0) -> bool:
         time.sleep(0.1)
 
 
-def test_learner_stops_within_two_seconds_in_the_middle_of_an_iteration(tmp_path):
-    # Iterations of several seconds (launch escalates to SIGTERM 5 s after SIGINT): the
-    # learner abandons the one in progress, exits 0 with its training process gone, and
-    # the checkpoint holds the last finished iteration.
-    env = ros_env()
-    graph = RosGraph(domain_id=int(env['ROS_DOMAIN_ID']))
+def _alive(pid: int) -> bool:
+    # A zombie (nobody reaped it yet) is dead too.
+    try:
+        with open(f'/proc/{pid}/stat') as f:
+            return f.read().rsplit(')', 1)[1].split()[0] != 'Z'
+    except FileNotFoundError:
+        return False
+
+
+def _learner_mid_iteration(tmp_path, graph, env):
+    """Start a learner process, feed it 4 scenes, return it once it is training."""
     checkpoint = tmp_path / 'learner.pt'
     args = [program('learner'), '--ros-args', '-p', 'model:=conv_only', '-p', 'width:=8',
             '-p', 'inner_steps:=200', '-p', 'min_scenes:=3', '-p', 'train_threads:=1',
@@ -356,25 +361,35 @@ def test_learner_stops_within_two_seconds_in_the_middle_of_an_iteration(tmp_path
     log = open(tmp_path / 'learner.log', 'wb')
     learner = subprocess.Popen(args, env=env, start_new_session=True, stdout=log,
                                stderr=subprocess.STDOUT)
+    node = graph.add(Node('source', context=graph.context))
+    status = StatusCache(node)
+    occ_pub = node.create_publisher(OccupancyGrid, 'occupancy', LATCHED)
+    demo_pub = node.create_publisher(PathMsg, 'demonstrations', DEMONSTRATIONS)
+    assert graph.spin_until(lambda: demo_pub.get_subscription_count() > 0, 90)
+    data = generate_dataset('fully_observable', 4, 5, params_with(16))
+    for k in range(data.n_scenes):
+        occ_pub.publish(make_grid(data.occupancy[k], 0.1, (0.0, 0.0), 'map',
+                                  Time(seconds=100 + k).to_msg()))
+    assert graph.spin_until(lambda: status.get('/learner', 'scenes') == data.n_scenes, 20)
+    for d in range(data.n_demos):
+        demo_pub.publish(make_path(0.1 * data.demo(d), 'map',
+                                   Time(seconds=100 + int(data.demo_scene[d])).to_msg()))
+    assert graph.spin_until(lambda: status.get('/learner', 'iteration') >= 1, 150), \
+        str(status.by_node)
+    # The next iteration starts at once and lasts as long as the first did.
+    graph.spin_until(lambda: False, 1.0)
+    return learner, status, checkpoint, log
+
+def test_learner_stops_within_two_seconds_in_the_middle_of_an_iteration(tmp_path):
+    # Iterations of several seconds (launch escalates to SIGTERM 5 s after SIGINT): the
+    # learner abandons the one in progress, exits 0 with its training process gone, and
+    # the checkpoint holds the last finished iteration.
+    env = ros_env()
+    graph = RosGraph(domain_id=int(env['ROS_DOMAIN_ID']))
+    learner, log = None, None
     try:
-        node = graph.add(Node('source', context=graph.context))
-        status = StatusCache(node)
-        occ_pub = node.create_publisher(OccupancyGrid, 'occupancy', LATCHED)
-        demo_pub = node.create_publisher(PathMsg, 'demonstrations', DEMONSTRATIONS)
-        assert graph.spin_until(lambda: demo_pub.get_subscription_count() > 0, 90)
-        data = generate_dataset('fully_observable', 4, 5, params_with(16))
-        for k in range(data.n_scenes):
-            occ_pub.publish(make_grid(data.occupancy[k], 0.1, (0.0, 0.0), 'map',
-                                      Time(seconds=100 + k).to_msg()))
-        assert graph.spin_until(lambda: status.get('/learner', 'scenes') == data.n_scenes, 20)
-        for d in range(data.n_demos):
-            demo_pub.publish(make_path(0.1 * data.demo(d), 'map',
-                                       Time(seconds=100 + int(data.demo_scene[d])).to_msg()))
-        assert graph.spin_until(lambda: status.get('/learner', 'iteration') >= 1, 150), \
-            str(status.by_node)
-        # The next iteration starts at once and lasts as long as the first did.
+        learner, status, checkpoint, log = _learner_mid_iteration(tmp_path, graph, env)
         first = status.get('/learner', 'iteration')
-        graph.spin_until(lambda: False, 1.0)
         started = time.monotonic()
         os.killpg(learner.pid, signal.SIGINT)        # SIGTERM takes the same path
         code = learner.wait(timeout=30)
@@ -385,12 +400,44 @@ def test_learner_stops_within_two_seconds_in_the_middle_of_an_iteration(tmp_path
         assert load_checkpoint(str(checkpoint))['iteration'] >= first
         assert status.get('/learner', 'iteration') == first, 'the test needs longer iterations'
     finally:
-        if learner.poll() is None:
+        if learner is not None and learner.poll() is None:
             os.killpg(learner.pid, signal.SIGINT)
             learner.wait(timeout=30)
         graph.close()
-        log.close()
+        if log is not None:
+            log.close()
     assert b'training process died' not in (tmp_path / 'learner.log').read_bytes()
+
+
+def test_the_training_process_ends_with_a_learner_killed_mid_iteration(tmp_path):
+    # SIGKILL to the learner alone (not its group): its training process, in the middle
+    # of an iteration, must not train on as an orphan.
+    env = ros_env()
+    graph = RosGraph(domain_id=int(env['ROS_DOMAIN_ID']))
+    learner, log = None, None
+    try:
+        learner, status, checkpoint, log = _learner_mid_iteration(tmp_path, graph, env)
+        children = subprocess.run(['pgrep', '-P', str(learner.pid), '-f', 'spawn_main'],
+                                  capture_output=True, text=True).stdout.split()
+        assert len(children) == 1, children
+        trainer = int(children[0])
+        os.kill(learner.pid, signal.SIGKILL)
+        learner.wait(timeout=10)
+        deadline = time.monotonic() + 2.0
+        while _alive(trainer) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert not _alive(trainer), 'the training process outlived its learner by 2 s'
+        assert load_checkpoint(str(checkpoint))['iteration'] >= 1
+    finally:
+        if learner is not None:
+            try:
+                os.killpg(learner.pid, signal.SIGKILL)     # whatever is left of the group
+            except ProcessLookupError:
+                pass
+            learner.wait(timeout=10)
+        graph.close()
+        if log is not None:
+            log.close()
 
 
 def test_learner_keeps_a_corrupt_journal_and_checkpoint_aside(tmp_path):

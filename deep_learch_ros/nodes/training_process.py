@@ -25,13 +25,15 @@ not is moved aside to ``<checkpoint>.refused`` (kept, not overwritten).
 
 It ignores SIGINT and SIGTERM (a Ctrl-C reaches the whole process group; the node
 decides when it stops, so that it checkpoints first) and exits on its own when the
-node's end of the pipe closes.
+node's end of the pipe closes, or within half a second of the node's death (SIGKILL
+included), even in the middle of an iteration: an orphan would train on for nothing.
 """
 
 from dataclasses import asdict, dataclass
 from functools import cached_property
 import os
 import signal
+import threading
 import time
 
 import numpy as np
@@ -215,10 +217,24 @@ def stable_split(scene_keys, fraction: float):
     return train, val
 
 
+def exit_with_parent(poll_s: float = 0.5) -> threading.Thread:
+    """Start a thread that ends this process once its parent is gone (re-parented)."""
+    parent = os.getppid()
+
+    def watch():
+        while os.getppid() == parent:
+            time.sleep(poll_s)
+        os._exit(0)         # the checkpoint on disk is the last finished iteration's
+    thread = threading.Thread(target=watch, name='exit_with_parent', daemon=True)
+    thread.start()
+    return thread
+
+
 def trainer_main(conn, config_dict: dict, device: str, checkpoint: str, threads: int) -> None:
     """Serve the protocol of this module on ``conn`` until 'stop' or the pipe closes."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    exit_with_parent()
     import torch
     from ..learning.trainer import TrainConfig
     if threads > 0:
