@@ -380,6 +380,7 @@ def _learner_mid_iteration(tmp_path, graph, env):
     graph.spin_until(lambda: False, 1.0)
     return learner, status, checkpoint, log
 
+
 def test_learner_stops_within_two_seconds_in_the_middle_of_an_iteration(tmp_path):
     # Iterations of several seconds (launch escalates to SIGTERM 5 s after SIGINT): the
     # learner abandons the one in progress, exits 0 with its training process gone, and
