@@ -281,6 +281,24 @@ def test_learner_process_checkpoints_on_sigint_and_resumes(tmp_path):
     assert b'resuming from' in learner.stdout.read()
 
 
+def _feed_learner(graph):
+    """Send a learner process 4 scenes of 16x16, then their 20 demonstrations."""
+    node = graph.add(Node('source', context=graph.context))
+    status = StatusCache(node)
+    occ_pub = node.create_publisher(OccupancyGrid, 'occupancy', LATCHED)
+    demo_pub = node.create_publisher(PathMsg, 'demonstrations', DEMONSTRATIONS)
+    assert graph.spin_until(lambda: demo_pub.get_subscription_count() > 0, 90)
+    data = generate_dataset('fully_observable', 4, 5, params_with(16))
+    for k in range(data.n_scenes):
+        occ_pub.publish(make_grid(data.occupancy[k], 0.1, (0.0, 0.0), 'map',
+                                  Time(seconds=100 + k).to_msg()))
+        assert graph.spin_until(lambda: status.get('/learner', 'scenes') == k + 1, 20)
+    for d in range(data.n_demos):
+        demo_pub.publish(make_path(0.1 * data.demo(d), 'map',
+                                   Time(seconds=100 + int(data.demo_scene[d])).to_msg()))
+    return status, data
+
+
 def test_learner_killed_mid_iteration_comes_back_with_all_its_input(tmp_path):
     env = ros_env()
     graph = RosGraph(domain_id=int(env['ROS_DOMAIN_ID']))
@@ -292,19 +310,7 @@ def test_learner_killed_mid_iteration_comes_back_with_all_its_input(tmp_path):
                                      stdout=log, stderr=subprocess.STDOUT)
     learner = start()
     try:
-        node = graph.add(Node('source', context=graph.context))
-        status = StatusCache(node)
-        occ_pub = node.create_publisher(OccupancyGrid, 'occupancy', LATCHED)
-        demo_pub = node.create_publisher(PathMsg, 'demonstrations', DEMONSTRATIONS)
-        assert graph.spin_until(lambda: demo_pub.get_subscription_count() > 0, 90)
-        data = generate_dataset('fully_observable', 4, 5, params_with(16))
-        for k in range(data.n_scenes):
-            occ_pub.publish(make_grid(data.occupancy[k], 0.1, (0.0, 0.0), 'map',
-                                      Time(seconds=100 + k).to_msg()))
-            assert graph.spin_until(lambda: status.get('/learner', 'scenes') == k + 1, 20)
-        for d in range(data.n_demos):
-            demo_pub.publish(make_path(0.1 * data.demo(d), 'map',
-                                       Time(seconds=100 + int(data.demo_scene[d])).to_msg()))
+        status, data = _feed_learner(graph)
         assert graph.spin_until(lambda: status.get('/learner', 'iteration') >= 2, 120), \
             status.by_node
         assert status.get('/learner', 'received') == data.n_demos
@@ -361,19 +367,7 @@ def _learner_mid_iteration(tmp_path, graph, env):
     log = open(tmp_path / 'learner.log', 'wb')
     learner = subprocess.Popen(args, env=env, start_new_session=True, stdout=log,
                                stderr=subprocess.STDOUT)
-    node = graph.add(Node('source', context=graph.context))
-    status = StatusCache(node)
-    occ_pub = node.create_publisher(OccupancyGrid, 'occupancy', LATCHED)
-    demo_pub = node.create_publisher(PathMsg, 'demonstrations', DEMONSTRATIONS)
-    assert graph.spin_until(lambda: demo_pub.get_subscription_count() > 0, 90)
-    data = generate_dataset('fully_observable', 4, 5, params_with(16))
-    for k in range(data.n_scenes):
-        occ_pub.publish(make_grid(data.occupancy[k], 0.1, (0.0, 0.0), 'map',
-                                  Time(seconds=100 + k).to_msg()))
-    assert graph.spin_until(lambda: status.get('/learner', 'scenes') == data.n_scenes, 20)
-    for d in range(data.n_demos):
-        demo_pub.publish(make_path(0.1 * data.demo(d), 'map',
-                                   Time(seconds=100 + int(data.demo_scene[d])).to_msg()))
+    status, _ = _feed_learner(graph)
     assert graph.spin_until(lambda: status.get('/learner', 'iteration') >= 1, 150), \
         str(status.by_node)
     # The next iteration starts at once and lasts as long as the first did.
