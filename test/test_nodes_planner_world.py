@@ -250,3 +250,31 @@ if names - set(node.get_node_names()):
 node.destroy_node()
 rclpy.shutdown()
 """
+
+
+HANGING_TEARDOWN = """
+import time
+from rclpy.node import Node
+from deep_learch_ros.nodes.spin import run_node
+run_node(lambda: Node('hangs'), before_destroy=lambda node: time.sleep(30))
+"""
+
+
+def test_a_teardown_that_hangs_is_cut_short_within_two_seconds():
+    # Once in 20 Ctrl-Cs under ros2 launch a node's teardown hung in the middle layer
+    # until launch's SIGKILL; the process ends within TEARDOWN_S of the signal instead.
+    proc = subprocess.Popen([sys.executable, '-c', HANGING_TEARDOWN], env=ros_env(),
+                            start_new_session=True, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        time.sleep(3.0)                       # up and spinning
+        assert proc.poll() is None
+        started = time.monotonic()
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(timeout=20) == 0
+        took = time.monotonic() - started
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert took < 2.0, f'{took:.2f} s'
+    assert 'teardown not finished' in proc.stderr.read()

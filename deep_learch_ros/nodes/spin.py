@@ -8,10 +8,13 @@ flag; the main thread sees it within ``POLL_S``, stops spinning and tears down
 in order: executor, ``before_destroy`` (the learner checkpoints), node, context.
 A repeated signal while that runs is not fatal (launch, when not interactive, sends
 SIGINT to a process that already had it from its process group); the third ends the
-process the default way, a way out of a teardown that hangs. Once torn down, the
-process ignores them while the interpreter exits.
+process the default way. A teardown still running ``TEARDOWN_S`` after the first
+signal is cut short (status 0, one line on stderr): the node has stopped, and what the
+learner keeps is on disk already. Once torn down, the process ignores the signals while
+the interpreter exits.
 """
 
+import os
 import signal
 import sys
 import threading
@@ -26,6 +29,10 @@ from rclpy.signals import SignalHandlerOptions
 # the reaction time to a signal, at no measurable CPU cost.
 POLL_S = 0.2
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+#: Seconds from the stop signal to the end of the process, at most: a teardown still
+#: running then is cut short (once in 20 `ros2 launch` Ctrl-Cs here, a world publisher's
+#: hung in the middle layer until launch's SIGKILL 10 s later). Inside launch's 5 s.
+TEARDOWN_S = 1.8
 
 
 class StopFlag:
@@ -48,7 +55,20 @@ class StopFlag:
         if self.received > self.TOLERATED:
             signal.signal(signum, signal.SIG_DFL)
             signal.raise_signal(signum)
+        if not self.event.is_set():
+            _exit_after(TEARDOWN_S)
         self.event.set()
+
+
+def _exit_after(seconds: float) -> None:
+    """End the process (status 0, one line on stderr) if it is still here in ``seconds``."""
+    def cut_short():
+        print(f'error: teardown not finished {seconds} s after the stop signal; exiting '
+              f'without it', file=sys.stderr, flush=True)
+        os._exit(0)
+    timer = threading.Timer(seconds, cut_short)
+    timer.daemon = True
+    timer.start()
 
 
 def run_node(make_node, args=None, before_destroy=None, fatal=(ValueError,)) -> None:
