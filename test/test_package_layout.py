@@ -40,3 +40,25 @@ def test_colcon_build_lays_out_an_ament_python_package(tmp_path):
     assert found.returncode == 0, found.stderr
     assert found.stdout.split() == [str(prefix / 'lib/deep_learch_ros/learner'),
                                     str(prefix / 'share/deep_learch_ros/config/deep_learch.yaml')]
+
+
+def test_graph_overrides_beat_the_parameter_files_wildcards():
+    # A bare `-p rate:=0.0` after `--params-file` lost to the file's /**/world_publisher
+    # entry (rcl's precedence): the whole-graph test's world then published at 2 Hz.
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.node import Node
+    from deep_learch_ros.install_paths import share_file
+    from deep_learch_ros.nodes.graph_runner import node_scoped
+    assert node_scoped('world_publisher', ['-p', 'rate:=0.0', '-r', 'a:=b']) == \
+        ['-p', 'world_publisher:rate:=0.0', '-r', 'a:=b']
+    context = Context()
+    rclpy.init(context=context, args=['--ros-args', '--params-file',
+                                      share_file('config', 'deep_learch.yaml'),
+                                      *node_scoped('world_publisher', ['-p', 'rate:=0.0'])])
+    try:
+        node = Node('world_publisher', context=context)
+        assert node.declare_parameter('rate', 1.0).value == 0.0
+        node.destroy_node()
+    finally:
+        rclpy.shutdown(context=context)

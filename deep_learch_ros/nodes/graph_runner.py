@@ -87,13 +87,25 @@ def spin_until(node, predicate, timeout):
     return predicate()
 
 
+def node_scoped(name: str, args) -> list:
+    """
+    Return ``args`` with each ``-p key:=value`` as ``-p name:key:=value``.
+
+    rcl applies a parameter file's ``/**/name`` entry over a bare ``-p`` (which is
+    ``/**``), whatever their order: a bare override after the file is lost.
+    """
+    args = list(args)
+    return [f'{name}:{a}' if i > 0 and args[i - 1] == '-p' and ':' not in a.split(':=')[0]
+            else a for i, a in enumerate(args)]
+
+
 def start_graph(config: str, env: dict, log_dir: str, extra=None):
     """Start the graph's processes; returns them (each in its own process group)."""
     procs = []
     for name, executable, args in NODES:
         log = open(os.path.join(log_dir, f'{name}.log'), 'w')
-        cmd = [program(executable), '--ros-args', '--params-file', config, *args,
-               *(extra or {}).get(name, [])]
+        cmd = [program(executable), '--ros-args', '--params-file', config,
+               *node_scoped(name, args), *node_scoped(name, (extra or {}).get(name, []))]
         procs.append(subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT,
                                       start_new_session=True))
     return procs
