@@ -32,7 +32,7 @@ STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 #: Seconds from the stop signal to the end of the process, at most: a teardown still
 #: running then is cut short (once in 20 `ros2 launch` Ctrl-Cs here, a world publisher's
 #: hung in the middle layer until launch's SIGKILL 10 s later). Inside launch's 5 s.
-TEARDOWN_S = 1.8
+TEARDOWN_S = 1.5
 
 
 class StopFlag:
