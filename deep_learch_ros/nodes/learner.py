@@ -274,7 +274,7 @@ class LearnerNode(LifecycleNode):
         self._process = self._conn = None
         self._active = False
         self._entities = []             # what configure made and cleanup destroys
-        self.buffer = None
+        self.buffer = self._new_buffer()    # empty until configured (diagnostics read it)
         torch.set_num_threads(1)        # inference only here: leave the cores to training
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.create_timer(1.0, self._tick)
@@ -284,11 +284,7 @@ class LearnerNode(LifecycleNode):
     # ------------------------------------------------------------ lifecycle
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
         """Subscribe, replay the journal, start the training process (not training yet)."""
-        self.buffer = SceneBuffer(self.get_parameter('max_scenes').value,
-                                  self.get_parameter('max_demos_per_scene').value,
-                                  self.get_parameter('max_demos').value,
-                                  self.get_parameter('max_pending').value,
-                                  self.get_parameter('pending_timeout').value)
+        self.buffer = self._new_buffer()
         self._cost_pub = self.create_publisher(OccupancyGrid, 'learned_costmap', LATCHED)
         if self.checkpoint:
             self._resume()
@@ -304,6 +300,13 @@ class LearnerNode(LifecycleNode):
         self._start_trainer()
         self.state = 'configured: waiting to be activated'
         return TransitionCallbackReturn.SUCCESS
+
+    def _new_buffer(self) -> SceneBuffer:
+        return SceneBuffer(self.get_parameter('max_scenes').value,
+                           self.get_parameter('max_demos_per_scene').value,
+                           self.get_parameter('max_demos').value,
+                           self.get_parameter('max_pending').value,
+                           self.get_parameter('pending_timeout').value)
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
         """Train, and publish learned cost maps."""
@@ -372,8 +375,7 @@ class LearnerNode(LifecycleNode):
         self.buffer.add_demo(data, time.monotonic())
 
     def _tick(self):
-        if self.buffer is not None:
-            self.buffer.expire(time.monotonic())
+        self.buffer.expire(time.monotonic())
         self._publish_diagnostics()
 
     async def _on_save(self, request, response):
@@ -486,8 +488,6 @@ class LearnerNode(LifecycleNode):
 
     def _publish_diagnostics(self):
         buffer = self.buffer
-        if buffer is None:                      # unconfigured since start-up
-            buffer = SceneBuffer(1, 1, 1, 0, 1.0)
         counts = {**self.trainer_counts, **buffer.counts}
         counts['dropped_bad'] += self.trainer_counts['dropped_bad']
         values = {'iteration': self.iteration,
@@ -597,7 +597,7 @@ class LearnerNode(LifecycleNode):
                 process.kill()
                 process.join(timeout=STOP_WAIT_S)
         self.stop_training(timeout=STOP_WAIT_S)
-        if self.buffer is not None and self.buffer.journal is not None:
+        if self.buffer.journal is not None:
             self.buffer.journal.close()
         self._process = None
 
