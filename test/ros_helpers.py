@@ -36,6 +36,12 @@ class RosGraph:
         self.executor.add_node(node)
         return node
 
+    def remove(self, node) -> None:
+        """Take a node off the executor and destroy it."""
+        self.executor.remove_node(node)
+        self.nodes.remove(node)
+        node.destroy_node()
+
     def spin_until(self, predicate, timeout: float = 10.0) -> bool:
         """Spin until ``predicate()`` is true or ``timeout`` seconds pass; return it."""
         return spin_until(self.executor, predicate, timeout)

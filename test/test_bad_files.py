@@ -73,7 +73,7 @@ def test_world_publisher_refuses_a_bad_data_file(files, name):
                            f'data_file:={path}'], env=ros_env(), capture_output=True,
                           text=True, timeout=120)
     assert proc.returncode == 2
-    assert _one_line(proc).startswith('error: ') and str(path) in proc.stderr
+    assert 'error: ' in _one_line(proc) and str(path) in proc.stderr
     assert not files['marker'].exists()
 
 

@@ -285,7 +285,8 @@ def test_expert_demonstrations_sent_in_metres_are_all_kept(kind):
     (Without snapping back onto grid lines, a path of the moving-object set ran an
     ulp into the obstacle beside the edge it follows.)
     """
-    from deep_learch_ros.nodes.training_process import decode_demonstration, SceneRecord
+    from deep_learch_ros.learning.online import polyline_in_grid, SceneRecord
+    from deep_learch_ros.nodes.training_process import decode_demonstration
     from deep_learch_ros.worlds import generate_dataset
     from deep_learch_ros.worlds.generate import params_with
     data = generate_dataset(kind, 40, 0, params_with(32))
@@ -293,7 +294,9 @@ def test_expert_demonstrations_sent_in_metres_are_all_kept(kind):
     for d in range(data.n_demos):
         scene = SceneRecord(0, data.occupancy[data.demo_scene[d]], 0.1, (-2.0, 3.0), 'map')
         msg = make_path(0.1 * data.demo(d) + (-2.0, 3.0), 'map', Time().to_msg())
-        grid, why = decode_demonstration(serialize_message(msg), scene)
+        points, frame_id, unreadable = decode_demonstration(serialize_message(msg))
+        assert unreadable is None
+        grid, why = polyline_in_grid(points, frame_id, scene)
         if grid is None:
             refused.append((d, why))
         else:

@@ -3,11 +3,11 @@
 import math
 
 from builtin_interfaces.msg import Time
+from deep_learch_ros.learning.online import stable_split
 from deep_learch_ros.nodes.conversions import (check_grid, cost_to_values, grid_to_metres,
                                                GridMessageError, make_grid, make_path,
                                                metres_to_grid, path_points, values_to_cost)
-from deep_learch_ros.nodes.learner import serialized_stamp_key
-from deep_learch_ros.nodes.training_process import stable_split
+from deep_learch_ros.nodes.scene_buffer import serialized_stamp_key
 from nav_msgs.msg import Path
 import numpy as np
 import pytest

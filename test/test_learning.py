@@ -1,5 +1,6 @@
 """Deep-LEARCH: networks, functional-gradient targets, projection, learning, checkpoints."""
 
+from dataclasses import replace
 import json
 import os
 import pickle
@@ -154,6 +155,37 @@ def test_checkpoint_round_trip_and_resume_equals_an_uninterrupted_run(tmp_path):
     net, _ = network_from_checkpoint(load_checkpoint(path), 16)
     with torch.no_grad():
         assert torch.equal(net(first.val.inputs), first.net.eval()(first.val.inputs))
+
+
+def test_a_run_takes_new_optimisation_settings_but_never_a_new_network(tmp_path):
+    data = small_dataset()
+    config = TrainConfig(model='conv_only', width=8, inner_steps=3, seed=2)
+    trainer = LearchTrainer(data, config)
+    trainer.run(1)
+    with pytest.raises(ValueError, match='width'):
+        trainer.set_config(replace(config, width=16))
+    with pytest.raises(ValueError, match='model'):
+        trainer.set_config(replace(config, model='conv_deconv'))
+    # A new margin remakes the margin maps: 0 on the path, up to a = 0.5 (was 0.1) away.
+    assert trainer.train.margins.max() <= 0.1 + 1e-6
+    trainer.set_config(replace(config, margin_scale=0.5, margin_sigma=1.0))
+    for margins in (trainer.train.margins, trainer.val.margins):
+        assert margins.min(axis=(1, 2)).max() == 0.0
+        assert 0.45 < margins.max() <= 0.5 + 1e-6
+    trainer.run(2)
+    assert trainer.iteration == 2 and trainer.state()['config']['margin_scale'] == 0.5
+    path = tmp_path / 'run.pt'
+    save_checkpoint(trainer.state(), path)
+    # The same run resumes only with every setting equal; the node's with the network's.
+    other = LearchTrainer(data, replace(config, inner_steps=7))
+    with pytest.raises(CheckpointError, match='inner_steps'):
+        other.load_state(load_checkpoint(path))
+    other.load_state(load_checkpoint(path), same_run=False)
+    assert other.iteration == 2 and other.config.inner_steps == 7
+    assert np.array_equal(other.costs(other.val.inputs), trainer.costs(trainer.val.inputs))
+    with pytest.raises(CheckpointError, match='width'):
+        LearchTrainer(data, replace(config, width=4)).load_state(load_checkpoint(path),
+                                                                  same_run=False)
 
 
 class _Exploit:

@@ -23,6 +23,7 @@ from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import OccupancyGrid, Path as PathMsg
 import numpy as np
 import pytest
+from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.time import Time
@@ -155,7 +156,7 @@ def test_learner_is_a_lifecycle_node_that_checkpoints_when_deactivated(graph, tm
     probe.create_subscription(OccupancyGrid, 'learned_costmap', learned.append, LATCHED)
     trigger = probe.create_client(Trigger, '/world_publisher/next')
     transition, state = _lifecycle(graph, probe, 'learner')
-    assert state() == 'unconfigured' and learner._process is None
+    assert state() == 'unconfigured' and not learner._trainer.running
     assert transition('configure') and state() == 'inactive'
     for _ in range(4):
         graph.call(trigger, Trigger.Request())
@@ -172,11 +173,62 @@ def test_learner_is_a_lifecycle_node_that_checkpoints_when_deactivated(graph, tm
     assert load_checkpoint(str(checkpoint))['iteration'] == stopped
     graph.spin_until(lambda: False, 4.0)
     assert learner.iteration == stopped
-    process = learner._process
+    process = learner._trainer._process
     assert transition('cleanup') and state() == 'unconfigured'
-    assert not process.is_alive() and learner._process is None
+    assert not process.is_alive() and not learner._trainer.running
     assert transition('configure') and transition('activate')   # resumes from the file
     assert graph.spin_until(lambda: learner.iteration > stopped, 120), learner.state
+
+
+def _set(graph, probe, node, **values):
+    """Set parameters through the node's real ~/set_parameters; return the results."""
+    from rcl_interfaces.srv import SetParameters
+    client = probe.create_client(SetParameters, f'/{node}/set_parameters')
+    request = SetParameters.Request(parameters=[Parameter(k, value=v).to_parameter_msg()
+                                                for k, v in values.items()])
+    return graph.call(client, request).results
+
+
+def test_learner_settings_change_while_it_runs_and_a_resume_keeps_the_network(graph,
+                                                                             tmp_path):
+    _world(graph)
+    _expert(graph)
+    graph.add(Demonstrator(context=graph.context, parameter_overrides=[
+        Parameter('demos_per_scene', value=6)]))
+    checkpoint = tmp_path / 'learner.pt'
+    learner = graph.add(LearnerNode(context=graph.context, parameter_overrides=LEARNER + [
+        Parameter('checkpoint', value=str(checkpoint))]))
+    probe = graph.add(Node('probe', context=graph.context))
+    trigger = probe.create_client(Trigger, '/world_publisher/next')
+    for _ in range(5):
+        graph.call(trigger, Trigger.Request())
+    assert graph.spin_until(lambda: learner.iteration >= 1, 120), learner.state
+    assert load_checkpoint(str(checkpoint))['config']['inner_steps'] == 5
+    # Optimisation settings: accepted, and the training process trains with them.
+    assert all(r.successful for r in _set(graph, probe, 'learner', inner_steps=7,
+                                          margin_scale=0.3))
+    changed_at = learner.iteration
+    assert graph.spin_until(lambda: learner.iteration >= changed_at + 2, 120), learner.state
+    config = load_checkpoint(str(checkpoint))['config']
+    assert (config['inner_steps'], config['margin_scale']) == (7, 0.3)
+    # What makes the network is read-only; what TrainConfig refuses is refused, kept.
+    width, = _set(graph, probe, 'learner', width=16)
+    schedule, = _set(graph, probe, 'learner', eta_schedule='cosine')
+    assert not width.successful and not schedule.successful and 'eta_schedule' in schedule.reason
+    assert learner.get_parameter('eta_schedule').value == 'constant'
+    # A lowered buffer limit holds at once, and what it drops is counted.
+    dropped = learner.buffer.counts['dropped_overflow']
+    assert all(r.successful for r in _set(graph, probe, 'learner', max_scenes=2))
+    assert len(learner.buffer.scenes) == 2
+    assert learner.buffer.counts['dropped_overflow'] > dropped
+    # Restarted with other optimisation settings, the learner resumes its network.
+    graph.remove(learner)
+    stopped = load_checkpoint(str(checkpoint))['iteration']
+    again = graph.add(LearnerNode(context=graph.context, parameter_overrides=LEARNER + [
+        Parameter('checkpoint', value=str(checkpoint)), Parameter('inner_steps', value=9)]))
+    assert graph.spin_until(lambda: again.iteration > stopped, 120), again.state
+    assert not (tmp_path / 'learner.pt.refused').exists()
+    assert load_checkpoint(str(checkpoint))['config']['inner_steps'] == 9
 
 
 def test_learner_saves_on_request_without_a_checkpoint_parameter(graph, tmp_path,
@@ -202,16 +254,17 @@ def test_learner_saves_on_request_without_a_checkpoint_parameter(graph, tmp_path
 
 
 @pytest.mark.parametrize('name, value, reason', [
-    ('eta', 0.0, 'eta must be positive'),
-    ('max_scenes', 0, 'max_scenes must be >= 1'),
-    ('max_demos_per_scene', -3, 'max_demos_per_scene must be >= 1'),
-    ('pending_timeout', 0.0, 'pending_timeout must be positive'),
+    ('eta', 0.0, 'eta'),                                 # below its range
+    ('eta_schedule', 'cosine', "eta_schedule must be 'constant' or 'inverse'"),
+    ('max_scenes', 0, 'max_scenes'),
+    ('max_demos_per_scene', -3, 'max_demos_per_scene'),
+    ('pending_timeout', 0.0, 'pending_timeout'),
     ('device', 'tpu', 'device must be cpu, cuda or auto'),
 ])
 def test_learner_refuses_bad_settings(name, value, reason):
     graph = RosGraph()
     try:
-        with pytest.raises(ValueError, match=reason):
+        with pytest.raises((ValueError, ParameterException), match=reason):
             LearnerNode(context=graph.context, parameter_overrides=[Parameter(name, value=value)])
     finally:
         graph.close()
@@ -503,7 +556,8 @@ def test_whole_graph_learns_validation_loss_falls_over_iterations(tmp_path):
     learner (config defaults; training waits for all 24 scenes) for 5 iterations: the
     validation loss of the 5th is below the 1st's. (With the shipped margin a = 0.1 the
     loss is about a tenth of the paper margin's; passed 4 of 4 runs alone, about 36 s
-    each. On a machine loaded by two training runs it reached 4 iterations in 240 s.)
+    each. On a machine loaded by two training runs it reached 4 iterations in 240 s,
+    and it failed so in a clean clone's suite run beside one: the wait is 480 s.)
     """
     from deep_learch_ros.nodes.graph_runner import default_config, start_graph, stop_graph
     from deep_learch_ros.nodes.graph_runner import Watcher
@@ -519,7 +573,7 @@ def test_whole_graph_learns_validation_loss_falls_over_iterations(tmp_path):
         assert graph.spin_until(lambda: watcher.diagnostics, 60), 'no learner diagnostics'
         for _ in range(n_scenes):
             graph.call(watcher.next_scene, Trigger.Request(), timeout=30)
-        assert graph.spin_until(lambda: max(watcher.val_loss, default=0) >= 5, 240), \
+        assert graph.spin_until(lambda: max(watcher.val_loss, default=0) >= 5, 480), \
             watcher.diagnostics
         assert graph.spin_until(lambda: watcher.diagnostics.get('received') == 10 * n_scenes,
                                 10), watcher.diagnostics

@@ -134,7 +134,8 @@ def test_a_bad_setting_at_start_up_ends_the_node_with_one_line(script, arg, mess
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2, proc.stderr[-2000:]
     lines = [line for line in proc.stderr.splitlines() if line.strip()]
-    assert len(lines) == 1 and lines[0].startswith('error: ') and message in lines[0], lines
+    # One line, through the ROS logger (console and log file): '[FATAL] [...] [node]: error: ...'
+    assert len(lines) == 1 and 'error: ' in lines[0] and message in lines[0], lines
 
 
 def test_the_parameter_file_holds_every_code_default_under_wildcard_keys(graph):

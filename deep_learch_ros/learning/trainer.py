@@ -44,6 +44,12 @@ def _setting(default, help_text: str):
     return field(default=default, metadata={'help': help_text})
 
 
+#: The settings that make the network: a run cannot change them (the others it can,
+#: from one iteration to the next: see :meth:`LearchTrainer.set_config`).
+NETWORK_SETTINGS = ('model', 'width', 'upsample', 'padding', 'dilated', 'exponentiated',
+                    'cost_floor', 'seed')
+
+
 @dataclass(frozen=True)
 class TrainConfig:
     """Every setting of a Deep-LEARCH run, with the defaults the README lists."""
@@ -132,6 +138,10 @@ class TrainConfig:
             raise ValueError(f'unknown training settings: {", ".join(unknown)}')
         return cls(**values)
 
+    def network_settings(self) -> dict:
+        """Return the settings that make the network (:data:`NETWORK_SETTINGS`)."""
+        return {name: getattr(self, name) for name in NETWORK_SETTINGS}
+
     def eta_at(self, t: int) -> float:
         """Return the functional-gradient step size of iteration t (0-based)."""
         if self.eta_schedule == 'inverse':
@@ -157,8 +167,8 @@ def predict_costs(net, inputs: torch.Tensor, batch: int = 256) -> np.ndarray:
 
 def data_fingerprint(dataset) -> dict:
     """Return what identifies a data set: kind, sizes, seed and a checksum of its demos."""
-    if dataset.params.get('stream'):
-        return {'kind': 'stream', 'size': list(dataset.occupancy.shape[1:])}
+    if dataset.is_stream:
+        return {'kind': dataset.kind, 'size': list(dataset.occupancy.shape[1:])}
     return {'kind': dataset.kind, 'n_scenes': int(dataset.n_scenes),
             'size': list(dataset.occupancy.shape[1:]), 'seed': int(dataset.params['seed']),
             'n_demos': int(dataset.n_demos),
@@ -240,7 +250,7 @@ class LearchTrainer:
                                  self.config.split_seed)
         train, val = split
         self.fingerprint = data_fingerprint(dataset)
-        cache = self._margin_cache if dataset.params.get('stream') else None
+        cache = self._margin_cache if dataset.is_stream else None
         self.train = _Split(dataset.subset(train), self.config, self.device, cache)
         self.val = _Split(dataset.subset(val), self.config, self.device, cache)
         if cache is not None:       # forget the demonstrations no longer in the data
@@ -248,6 +258,27 @@ class LearchTrainer:
                                   + self.val.cache_keys}
         if self.train.data.n_demos == 0:
             raise ValueError('the training split has no demonstrations')
+
+    def set_config(self, config: 'TrainConfig') -> None:
+        """
+        Train with ``config`` from the next iteration on; the network and data stay.
+
+        Raises ValueError if ``config`` changes a setting that makes the network
+        (:data:`NETWORK_SETTINGS`). A new margin remakes the margin maps.
+        """
+        changed = sorted(k for k, v in config.network_settings().items()
+                         if v != getattr(self.config, k))
+        if changed:
+            raise ValueError(f'{", ".join(changed)} make the network and cannot change '
+                             'during a run')
+        margin = (config.margin_scale, config.margin_sigma)
+        old_margin = (self.config.margin_scale, self.config.margin_sigma)
+        self.config = config
+        if margin != old_margin:
+            self._margin_cache = {}
+            cache = self._margin_cache if self.train.data.is_stream else None
+            self.train = _Split(self.train.data, config, self.device, cache)
+            self.val = _Split(self.val.data, config, self.device, cache)
 
     # ------------------------------------------------------------------ costs
     def costs(self, inputs: torch.Tensor) -> np.ndarray:
@@ -375,11 +406,19 @@ class LearchTrainer:
                 'iteration': self.iteration, 'rng_state': self.rng.bit_generator.state,
                 'history': [dict(row) for row in self.history], 'data': self.fingerprint}
 
-    def load_state(self, state: dict) -> None:
-        """Continue from a checkpoint dict; raises :class:`CheckpointError` if it does not fit."""
-        if state['config'] != asdict(self.config):
-            theirs, ours = state['config'], asdict(self.config)
-            diff = sorted(k for k in set(theirs) | set(ours) if theirs.get(k) != ours.get(k))
+    def load_state(self, state: dict, same_run: bool = True) -> None:
+        """
+        Continue from a checkpoint dict; raises :class:`CheckpointError` if it does not fit.
+
+        ``same_run``: every setting must be the checkpoint's (a resumed offline run
+        continues exactly as it would have); else only those that make the network
+        (:data:`NETWORK_SETTINGS`), and training goes on with this trainer's others
+        (the learner node, whose settings may change while it runs).
+        """
+        theirs, ours = state['config'], asdict(self.config)
+        keys = set(theirs) | set(ours) if same_run else NETWORK_SETTINGS
+        diff = sorted(k for k in keys if theirs.get(k) != ours.get(k))
+        if diff:
             raise CheckpointError(f'the checkpoint was trained with other settings '
                                   f'({", ".join(diff)}), e.g. model {theirs.get("model")!r}')
         if state['data'] != self.fingerprint:

@@ -237,7 +237,7 @@ class Demonstrator(Node):
 
 def main(args=None):
     """Run the node until Ctrl-C or SIGTERM."""
-    run_node(Demonstrator, args)
+    run_node(Demonstrator, args, name='demonstrator')
 
 
 if __name__ == '__main__':

@@ -2,44 +2,34 @@
 The ``learner`` node: Deep-LEARCH on the scenes and demonstrations it receives.
 
 Subscribes to ``occupancy`` (the scenes) and ``demonstrations`` (nav_msgs/Path, each
-stamped with its scene's ``map_load_time``). A demonstration is paired strictly by that
-stamp: one for a scene not (yet) received waits in a bounded buffer for
-``pending_timeout`` seconds, then is dropped and counted. The demonstrations are kept
-serialized (the callback reads only the stamp), so the node takes thousands a second.
+stamped with its scene's ``map_load_time``), kept serialized and paired by stamp in a
+bounded :class:`~.scene_buffer.SceneBuffer`. Training runs in a process of its own
+(:mod:`.trainer_client`, :mod:`.training_process`), so neither the GIL nor the CPU time
+of training stands between the callbacks and DDS: before each iteration a thread of the
+node hands it what is new. After each iteration the node publishes ``learned_costmap``
+for the newest scene (occupied cells 100, the shared cost mapping of
+:mod:`.conversions`) and a ``/diagnostics`` status; a scene that arrives later gets its
+learned cost map at once. A training process that dies is started again (counted).
 
-Training runs in a process of its own (:mod:`.training_process`), so neither the GIL
-nor the CPU time of training stands between the node's callbacks and DDS. A thread of
-the node hands it the new scenes and demonstrations before each iteration; after each
-iteration it publishes ``learned_costmap`` for the newest scene (same geometry as its
-occupancy, the shared cost mapping of :mod:`.conversions`) and a ``/diagnostics``
-status. A scene that arrives later gets its learned cost map at once, from the last
-iteration's weights. A training process that dies is started again (counted) and
-resumes from the checkpoint.
+With a ``checkpoint`` path, the training process writes it after every iteration and
+every input is journaled as it arrives (``<checkpoint stem>.journal``): a learner
+killed at any moment restarts with all of its input and its last iteration. Shutdown
+takes under a second: an iteration in progress is abandoned. ``~/save`` writes the
+checkpoint (without ``checkpoint``: under ``$ROS_HOME/deep_learch_ros``).
 
-With a ``checkpoint`` path, the training process writes it after every iteration, and
-``~/save`` once more (after the iteration in progress). Shutdown takes under a second:
-an iteration in progress is abandoned, the file holds the last finished one. With a
-``checkpoint`` path, every accepted scene and every
-demonstration is appended to a journal (``<checkpoint stem>.journal``) as it arrives:
-a learner killed at any moment, SIGKILL included, restarts with all of its input and
-resumes from its last checkpoint, losing at most the iteration in progress.
-
-Memory is bounded: ``max_scenes`` scenes and ``max_demos`` demonstrations in all (beyond
-either, the oldest scenes are dropped with their demonstrations, counted),
-``max_demos_per_scene`` demonstrations each, ``max_pending`` waiting for a scene (beyond
-that, counted drops).
+The optimisation settings and the buffer's limits can change while it runs
+(``ros2 param set``): they hold from the next iteration on. What makes the network,
+the device and the checkpoint path are read-only.
 """
 
-from dataclasses import asdict, fields
-import multiprocessing
+from dataclasses import asdict, fields, replace
 import os
-import struct
 import threading
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import OccupancyGrid, Path
-from rcl_interfaces.msg import ParameterDescriptor
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.serialization import deserialize_message, serialize_message
 from rclpy.task import Future
@@ -48,169 +38,43 @@ import torch
 
 from .conversions import cost_to_values, grid_values, GridMessageError, make_grid, stamp_key
 from .diagnostics import LEARNER_STATUS, make_status
-from .journal import DEMO, Journal, JournalError, read_journal, SCENE
+from .journal import Journal, JournalError, read_journal, SCENE
 from .lifecycle import autostart, declare_autostart
-from .parameters import declare
+from .parameters import declare, float_range, int_range
 from .qos import DEMONSTRATIONS, EVERY_SCENE, LATCHED
+from .scene_buffer import SceneBuffer
 from .spin import run_node
-from .training_process import SceneRecord, trainer_main
+from .trainer_client import TrainerClient, TrainerDied
+from .training_protocol import Step
 from ..learning.checkpoint import CheckpointError, load_checkpoint
 from ..learning.costmaps import planning_costs
+from ..learning.online import Trained
 from ..learning.trainer import network_from_checkpoint, predict_costs, TrainConfig
 
-# The node's defaults, as in config/deep_learch.yaml: online, training starts on a few
-# scenes, where the fully convolutional network generalises and the others overfit.
-# Online, scenes keep arriving: fewer projection steps per iteration than offline.
+# The node's defaults, as in config/deep_learch.yaml: online, scenes keep arriving:
+# fewer projection steps per iteration than offline.
 _TRAIN_DEFAULTS = TrainConfig(inner_steps=100)
 
-#: Seconds each step of the shutdown waits (the training process's answer, its exit).
-STOP_WAIT_S = 0.5
+#: The Deep-LEARCH settings that may change while the node runs, with their ranges
+#: (TrainConfig's own checks come on top). The others make the network or the run.
+LIVE_SETTINGS = {
+    'inner_steps': (1, 1_000_000), 'batch_scenes': (2, 100_000),
+    'learning_rate': (1e-9, 10.0), 'proximal': (0.0, 1e6), 'weight_decay': (0.0, 1e6),
+    'eta': (1e-9, 100.0), 'eta_m': (1e-9, 1e6), 'margin_scale': (0.0, 100.0),
+    'margin_sigma': (1e-3, 1e3), 'augmented_floor': (1e-9, 1e3),
+    'validation_fraction': (1e-3, 0.999), 'eta_schedule': None, 'augment': None,
+    'lethal_occupied': None}
 
-
-def serialized_stamp_key(data: bytes) -> int:
-    """
-    Return the header stamp (ns) of a serialized std_msgs/Header-first message.
-
-    CDR puts a 4-byte encapsulation header first (its second byte 1 for little
-    endian), then ``header.stamp.sec`` (int32) and ``nanosec`` (uint32).
-    """
-    order = '<' if data[1] == 1 else '>'
-    sec, nanosec = struct.unpack(order + 'iI', data[4:12])
-    return sec * 1_000_000_000 + nanosec
-
-
-class SceneBuffer:
-    """
-    Scenes and serialized demonstrations received, paired by stamp; bounded; thread-safe.
-
-    It also remembers what the training process has not been handed yet
-    (:meth:`take_new`), and writes everything it accepts to the journal first.
-    """
-
-    def __init__(self, max_scenes: int, max_demos_per_scene: int, max_demos: int,
-                 max_pending: int, pending_timeout: float, journal=None):
-        self.lock = threading.Lock()
-        self.scenes = {}             # key -> {'values', 'info', 'frame_id', 'raw'}
-        self.demos = {}              # key -> list of serialized demonstrations
-        self.pending = []            # (arrival time, key, bytes) for unknown scenes
-        self.max_scenes = max_scenes
-        self.max_demos_per_scene = max_demos_per_scene
-        self.max_demos = max_demos
-        self.n_demos = 0             # kept, all scenes together
-        self.max_pending = max_pending
-        self.pending_timeout = pending_timeout
-        self.journal = journal
-        self.counts = {'scenes': 0, 'received': 0, 'dropped_unknown_scene': 0,
-                       'dropped_bad': 0, 'dropped_overflow': 0, 'refused_maps': 0}
-        self.newest = None
-        self._new_scenes, self._new_demos, self._dropped = [], [], []
-        self._live_bytes = 0
-
-    def add_scene(self, key, values, info, frame_id, raw: bytes):
-        """Store a scene (``raw``: its serialized OccupancyGrid), then its waiting demos."""
-        with self.lock:
-            if key in self.scenes:
-                return
-            self._journal(SCENE, raw)
-            self.scenes[key] = {'values': values, 'info': info, 'frame_id': frame_id,
-                                'raw': raw}
-            self.demos[key] = []
-            self._live_bytes += len(raw)
-            self._new_scenes.append(key)
-            self.newest = key
-            self.counts['scenes'] += 1
-            while len(self.scenes) > self.max_scenes:
-                self._drop_oldest_scene()
-            waiting = [p for p in self.pending if p[1] == key]
-            self.pending = [p for p in self.pending if p[1] != key]
-            for _, _, data in waiting:
-                self._keep(key, data)
-
-    def add_demo(self, data: bytes, arrival: float, journal: bool = True):
-        """Store a serialized demonstration, or hold it while its scene is unknown."""
-        try:
-            key = serialized_stamp_key(data)
-        except (struct.error, IndexError):
-            self.counts['dropped_bad'] += 1
-            return
-        with self.lock:
-            if journal:
-                self._journal(DEMO, data)
-            if key in self.scenes:
-                self._keep(key, data)
-                return
-            if len(self.pending) >= self.max_pending:
-                self.pending.pop(0)
-                self.counts['dropped_unknown_scene'] += 1
-            self.pending.append((arrival, key, data))
-
-    def _drop_oldest_scene(self):
-        oldest = min(self.scenes)
-        dropped = self.demos.pop(oldest)
-        self._live_bytes -= len(self.scenes.pop(oldest)['raw']) + sum(len(d) for d in dropped)
-        self.n_demos -= len(dropped)
-        self.counts['dropped_overflow'] += len(dropped)
-        self._dropped.append(oldest)
-
-    def _keep(self, key, data):
-        # Full: the oldest scenes go, with their demonstrations (the newest data
-        # matter most to an online learner), but never the scene this one is for.
-        while self.n_demos >= self.max_demos and min(self.scenes) != key:
-            self._drop_oldest_scene()
-        if len(self.demos[key]) >= self.max_demos_per_scene or self.n_demos >= self.max_demos:
-            self.counts['dropped_overflow'] += 1
-            return
-        self.demos[key].append(data)
-        self._new_demos.append((key, data))
-        self._live_bytes += len(data)
-        self.n_demos += 1
-        self.counts['received'] += 1
-
-    def _journal(self, kind, data):
-        if self.journal is None:
-            return
-        self.journal.append(kind, data)
-        # Compact once the file holds mostly what was dropped since.
-        if self.journal.size > 2 * self._live_bytes + (1 << 20):
-            self.journal.rewrite(self.live_records())
-
-    def live_records(self):
-        """Return the journal records of what is kept (caller holds the lock)."""
-        records = [(SCENE, s['raw']) for s in self.scenes.values()]
-        records += [(DEMO, d) for k in self.scenes for d in self.demos[k]]
-        return records + [(DEMO, d) for _, _, d in self.pending]
-
-    def expire(self, now: float):
-        """Drop the demonstrations that waited too long for their scene."""
-        with self.lock:
-            keep = [p for p in self.pending if now - p[0] <= self.pending_timeout]
-            self.counts['dropped_unknown_scene'] += len(self.pending) - len(keep)
-            self.pending = keep
-
-    def take_new(self):
-        """Return (new SceneRecords, new (key, bytes) demonstrations, dropped keys)."""
-        with self.lock:
-            scenes = [SceneRecord(k, self.scenes[k]['values'],
-                                  float(self.scenes[k]['info'].resolution),
-                                  (self.scenes[k]['info'].origin.position.x,
-                                   self.scenes[k]['info'].origin.position.y),
-                                  self.scenes[k]['frame_id'])
-                      for k in self._new_scenes if k in self.scenes]
-            demos = [(k, d) for k, d in self._new_demos if k in self.scenes]
-            dropped = self._dropped
-            self._new_scenes, self._new_demos, self._dropped = [], [], []
-        return scenes, demos, dropped
-
-    def resend_all(self):
-        """Mark everything as new (for a training process started again)."""
-        with self.lock:
-            self._new_scenes = sorted(self.scenes)
-            self._new_demos = [(k, d) for k in self._new_scenes for d in self.demos[k]]
-            self._dropped = []
-
-
-class TrainerDied(RuntimeError):
-    """The training process ended without answering."""
+#: The buffer's limits (all may change while the node runs) and the least value of each.
+BUFFER_LIMITS = {'max_scenes': (2000, 1, 'scenes kept (the oldest dropped, counted)'),
+                 'max_demos_per_scene': (200, 1, 'demonstrations kept per scene (more '
+                                         'are dropped, counted)'),
+                 'max_demos': (50000, 1, 'demonstrations kept in all (beyond: the oldest '
+                               'scenes are dropped with theirs, counted)'),
+                 'max_pending': (5000, 0, 'demonstrations held while their scene is '
+                                 'unknown'),
+                 'pending_timeout': (10.0, 1e-3, 'seconds a demonstration waits for its '
+                                     'scene')}
 
 
 class LearnerNode(LifecycleNode):
@@ -227,36 +91,11 @@ class LearnerNode(LifecycleNode):
 
     def __init__(self, **kwargs):
         super().__init__('learner', **kwargs)
-        for f in fields(TrainConfig):
-            default = getattr(_TRAIN_DEFAULTS, f.name)
-            declare(self, f.name, default, ParameterDescriptor(
-                description=f'Deep-LEARCH setting: {f.metadata["help"]}', read_only=True))
-        ro = {'read_only': True}
-        declare(self, 'min_scenes', 8, ParameterDescriptor(
-            description='scenes with demonstrations needed before training starts', **ro))
-        declare(self, 'max_scenes', 2000, ParameterDescriptor(
-            description='scenes kept (the oldest dropped, counted)', **ro))
-        declare(self, 'max_demos_per_scene', 200, ParameterDescriptor(
-            description='demonstrations kept per scene (more are dropped, counted)', **ro))
-        declare(self, 'max_demos', 50000, ParameterDescriptor(
-            description='demonstrations kept in all (beyond: the oldest scenes are dropped '
-                        'with theirs, counted)', **ro))
-        declare(self, 'max_pending', 5000, ParameterDescriptor(
-            description='demonstrations held while their scene is unknown', **ro))
-        declare(self, 'pending_timeout', 10.0, ParameterDescriptor(
-            description='seconds a demonstration waits for its scene', **ro))
-        declare(self, 'cost_max', 10.0, ParameterDescriptor(
-            description='cost of grid value 99 (the shared linear cost mapping)', **ro))
-        declare(self, 'checkpoint', '', ParameterDescriptor(
-            description='checkpoint file: resumed from on start, written on ~/save and '
-                        'shutdown; its .journal keeps all input (empty: neither)', **ro))
-        declare(self, 'device', 'cpu', ParameterDescriptor(
-            description='torch device of the training process: cpu, cuda or auto', **ro))
-        declare(self, 'train_threads', 0, ParameterDescriptor(
-            description='torch threads of the training process (0: torch default)', **ro))
+        self._declare_parameters()
         values = {f.name: self.get_parameter(f.name).value for f in fields(TrainConfig)}
         self.config = TrainConfig.from_dict(values)       # ValueError: refuse to start
-        self._check_limits()
+        if self.get_parameter('device').value not in ('cpu', 'cuda', 'auto'):
+            raise ValueError('device must be cpu, cuda or auto')
         self.checkpoint = self.get_parameter('checkpoint').value
         self.iteration = 0
         self.last_row = {}
@@ -264,22 +103,73 @@ class LearnerNode(LifecycleNode):
         self.trainer_restarts = 0
         self.state = 'waiting for scenes'
         self.iteration_end = None       # monotonic time the last iteration ended
+        self._config_changed = False    # to be sent with the next step
         self._inference_lock = threading.Lock()
         self._inference_net = None
-        self._rpc_lock = threading.Lock()
         self._stop = threading.Event()
         self._stop.set()                # no training until activated
         self._worker = None
         self._size = None
-        self._process = self._conn = None
+        self._trainer = TrainerClient(self.get_parameter('device').value, self.checkpoint,
+                                      self.get_parameter('train_threads').value)
         self._active = False
         self._entities = []             # what configure made and cleanup destroys
         self.buffer = self._new_buffer()    # empty until configured (diagnostics read it)
         torch.set_num_threads(1)        # inference only here: leave the cores to training
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.create_timer(1.0, self._tick)
+        self.add_on_set_parameters_callback(self._check_parameters)
+        self.add_post_set_parameters_callback(self._apply_parameters)
         declare_autostart(self)
         autostart(self)
+
+    def _declare_parameters(self):
+        for f in fields(TrainConfig):
+            default, bounds = getattr(_TRAIN_DEFAULTS, f.name), LIVE_SETTINGS.get(f.name)
+            live = f.name in LIVE_SETTINGS
+            ranges = (int_range(*bounds) if isinstance(default, int) else
+                      float_range(*bounds)) if bounds else {}
+            declare(self, f.name, default, ParameterDescriptor(
+                description=f'Deep-LEARCH setting: {f.metadata["help"]}'
+                            + ('' if live else ' (makes the network: read-only)'),
+                read_only=not live, **ranges))
+        declare(self, 'min_scenes', 8, ParameterDescriptor(
+            description='scenes with demonstrations needed before training starts',
+            **int_range(1, 1_000_000)))
+        for name, (default, low, text) in BUFFER_LIMITS.items():
+            ranges = (float_range(low, 1e6) if isinstance(default, float) else
+                      int_range(low, 1_000_000_000))
+            declare(self, name, default, ParameterDescriptor(description=text, **ranges))
+        declare(self, 'cost_max', 10.0, ParameterDescriptor(
+            description='cost of grid value 99 (the shared linear cost mapping)',
+            **float_range(1e-6, 1e6)))
+        ro = {'read_only': True}
+        declare(self, 'checkpoint', '', ParameterDescriptor(
+            description='checkpoint file: resumed from on start, written after every '
+                        'iteration and on ~/save; its .journal keeps all input (empty: '
+                        'neither)', **ro))
+        declare(self, 'device', 'cpu', ParameterDescriptor(
+            description='torch device of the training process: cpu, cuda or auto', **ro))
+        declare(self, 'train_threads', 0, ParameterDescriptor(
+            description='torch threads of the training process (0: torch default)',
+            **int_range(0, 1024), **ro))
+
+    def _check_parameters(self, params) -> SetParametersResult:
+        """Refuse a set of Deep-LEARCH settings that TrainConfig refuses (the old ones stay)."""
+        changes = {p.name: p.value for p in params if p.name in LIVE_SETTINGS}
+        try:
+            replace(self.config, **changes)
+        except (ValueError, TypeError) as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        return SetParametersResult(successful=True)
+
+    def _apply_parameters(self, params) -> None:
+        """Apply what rclpy accepted: settings from the next iteration on, limits now."""
+        changes = {p.name: p.value for p in params if p.name in LIVE_SETTINGS}
+        if changes:
+            self.config = replace(self.config, **changes)
+            self._config_changed = True
+        self.buffer.set_limits(**{p.name: p.value for p in params if p.name in BUFFER_LIMITS})
 
     # ------------------------------------------------------------ lifecycle
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -297,16 +187,12 @@ class LearnerNode(LifecycleNode):
              self.create_subscription(Path, 'demonstrations', self._on_demo,
                                       DEMONSTRATIONS, raw=True)),
             (self.destroy_service, self.create_service(Trigger, '~/save', self._on_save))]
-        self._start_trainer()
+        self._trainer.start(asdict(self.config))
         self.state = 'configured: waiting to be activated'
         return TransitionCallbackReturn.SUCCESS
 
     def _new_buffer(self) -> SceneBuffer:
-        return SceneBuffer(self.get_parameter('max_scenes').value,
-                           self.get_parameter('max_demos_per_scene').value,
-                           self.get_parameter('max_demos').value,
-                           self.get_parameter('max_pending').value,
-                           self.get_parameter('pending_timeout').value)
+        return SceneBuffer(**{name: self.get_parameter(name).value for name in BUFFER_LIMITS})
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
         """Train, and publish learned cost maps."""
@@ -338,19 +224,6 @@ class LearnerNode(LifecycleNode):
     def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
         """Let go of everything (from any state)."""
         return self.on_cleanup(state)
-
-    def _check_limits(self):
-        for name, low in (('min_scenes', 1), ('max_scenes', 1), ('max_demos_per_scene', 1),
-                          ('max_demos', 1),
-                          ('max_pending', 0), ('train_threads', 0)):
-            if self.get_parameter(name).value < low:
-                raise ValueError(f'{name} must be >= {low}')
-        if not self.get_parameter('pending_timeout').value > 0:
-            raise ValueError('pending_timeout must be positive')
-        if not self.get_parameter('cost_max').value > 0:
-            raise ValueError('cost_max must be positive')
-        if self.get_parameter('device').value not in ('cpu', 'cuda', 'auto'):
-            raise ValueError('device must be cpu, cuda or auto')
 
     # ---------------------------------------------------------- callbacks
     def _on_occupancy(self, msg: OccupancyGrid):
@@ -389,49 +262,30 @@ class LearnerNode(LifecycleNode):
                             'nothing to save (no iteration finished yet)')
         return response
 
-    # --------------------------------------------------- training process
-    def _start_trainer(self):
-        ctx = multiprocessing.get_context('spawn')     # never fork a process with DDS threads
-        self._conn, child = ctx.Pipe()
-        self._process = ctx.Process(
-            target=trainer_main, name='deep_learch_trainer', daemon=True,
-            args=(child, asdict(self.config), self.get_parameter('device').value,
-                  self.checkpoint, self.get_parameter('train_threads').value))
-        self._process.start()
-        child.close()
-
-    def _request(self, request):
-        """Send one request to the training process and wait for its answer."""
-        with self._rpc_lock:
-            try:
-                self._conn.send(request)
-                while not self._conn.poll(0.2):
-                    if not self._process.is_alive():
-                        raise TrainerDied(f'exit code {self._process.exitcode}')
-                return self._conn.recv()
-            except (EOFError, OSError) as exc:
-                raise TrainerDied(str(exc))
-
+    # ------------------------------------------------------------ training
     def _train_loop(self, stop: threading.Event):
-        min_scenes = self.get_parameter('min_scenes').value
         while not stop.is_set():
             scenes, demos, dropped = self.buffer.take_new()
+            config, self._config_changed = self._config_changed, False
+            request = Step(scenes, demos, dropped, asdict(self.config) if config else None,
+                           self.get_parameter('min_scenes').value)
             try:
-                answer = self._request(('step', scenes, demos, dropped, min_scenes))
+                answer = self._trainer.step(request)
             except TrainerDied as exc:
                 if stop.is_set():              # killed by shutdown(), on purpose
                     return
                 self._restart_trainer(exc)
                 continue
-            self._note_refusals(answer['counts'])
-            if answer['kind'] != 'row':
-                self.state = answer['reason']
+            self._note_refusals(answer.counts)
+            result = answer.result
+            if not isinstance(result, Trained):
+                self.state = result.reason
                 stop.wait(0.5)                 # waits, does not spin a core
                 continue
-            if answer['note']:
-                self.get_logger().info(answer['note'])
-            self._use_weights(answer['weights'])
-            row = answer['row']
+            if result.note:
+                self.get_logger().info(result.note)
+            self._use_weights(result.weights)
+            row = result.row
             self.state = 'training'
             self.iteration = row['iteration']
             self.last_row = row
@@ -457,7 +311,7 @@ class LearnerNode(LifecycleNode):
         self.get_logger().error(self.state)
         if self._stop.wait(min(30.0, 2.0 ** self.trainer_restarts)):
             return
-        self._start_trainer()
+        self._trainer.start(asdict(self.config))
         self.buffer.resend_all()
 
     def _use_weights(self, weights):
@@ -467,6 +321,7 @@ class LearnerNode(LifecycleNode):
         with self._inference_lock:
             self._inference_net = net
 
+    # ----------------------------------------------------------- publishing
     def _publish_learned_cost(self, key):
         if not self._active:
             return
@@ -519,18 +374,17 @@ class LearnerNode(LifecycleNode):
 
     def save(self):
         """Write the checkpoint (after the iteration in progress); returns the path or None."""
-        if self._process is None:
+        if not self._trainer.running:
             return None
         path = self.save_path()
         try:
-            answer = self._request(('save', path))
+            answer = self._trainer.save(path)
         except TrainerDied as exc:
             self.get_logger().error(f'checkpoint not written: training process died ({exc})')
             return None
-        if answer['kind'] != 'saved':
+        if not hasattr(answer, 'iteration'):
             return None
-        self.get_logger().info(f'checkpoint written to {path} '
-                               f'(iteration {answer["iteration"]})')
+        self.get_logger().info(f'checkpoint written to {path} (iteration {answer.iteration})')
         return path
 
     def _resume(self):
@@ -566,40 +420,21 @@ class LearnerNode(LifecycleNode):
         with self.buffer.lock:
             self.buffer.journal.rewrite(self.buffer.live_records())
 
-    def stop_training(self, timeout: float = 300.0):
-        """Stop the loop after the iteration in progress; the training process stays."""
-        self._stop.set()
-        if self._worker is not None and self._worker.is_alive():
-            self._worker.join(timeout=timeout)
-
     def shutdown(self):
         """
         End training within about a second, whatever it is doing; nothing is lost.
 
         An iteration in progress is abandoned (its training process killed): the
         process wrote the checkpoint after the last finished iteration, atomically,
-        and the journal holds every input since. An idle process is asked to stop.
-        Launch sends SIGTERM 5 s after SIGINT, and one iteration can take longer.
+        and the journal holds every input since. Launch sends SIGTERM 5 s after
+        SIGINT, and one iteration can take longer.
         """
         self._stop.set()
-        process = self._process
-        if process is not None and process.is_alive():
-            if self._rpc_lock.acquire(timeout=0.1):       # idle between requests
-                try:
-                    self._conn.send(('stop',))
-                    self._conn.poll(STOP_WAIT_S)
-                except (EOFError, OSError):
-                    pass
-                finally:
-                    self._rpc_lock.release()
-                process.join(timeout=STOP_WAIT_S)
-            if process.is_alive():
-                process.kill()
-                process.join(timeout=STOP_WAIT_S)
-        self.stop_training(timeout=STOP_WAIT_S)
+        self._trainer.close()
+        if self._worker is not None and self._worker.is_alive():
+            self._worker.join(timeout=0.5)
         if self.buffer.journal is not None:
             self.buffer.journal.close()
-        self._process = None
 
     def destroy_node(self):
         """Stop training first: the worker must not publish through destroyed handles."""
@@ -609,7 +444,7 @@ class LearnerNode(LifecycleNode):
 
 def main(args=None):
     """Run the node until Ctrl-C or SIGTERM."""
-    run_node(LearnerNode, args, before_destroy=LearnerNode.shutdown)
+    run_node(LearnerNode, args, before_destroy=LearnerNode.shutdown, name='learner')
 
 
 if __name__ == '__main__':

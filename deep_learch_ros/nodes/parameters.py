@@ -1,5 +1,6 @@
 """Declaring a node's parameters: a whole number given for a double is that double."""
 
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange
 from rclpy.parameter import Parameter
 
 
@@ -17,3 +18,14 @@ def declare(node, name: str, default, descriptor):
             and given.type_ == Parameter.Type.INTEGER):
         overrides[name] = Parameter(name, Parameter.Type.DOUBLE, float(given.value))
     return node.declare_parameter(name, default, descriptor)
+
+
+def float_range(low: float, high: float) -> dict:
+    """Return the ParameterDescriptor keywords of a double in [low, high]."""
+    return {'floating_point_range': [FloatingPointRange(from_value=float(low),
+                                                        to_value=float(high), step=0.0)]}
+
+
+def int_range(low: int, high: int) -> dict:
+    """Return the ParameterDescriptor keywords of an integer in [low, high]."""
+    return {'integer_range': [IntegerRange(from_value=int(low), to_value=int(high), step=1)]}

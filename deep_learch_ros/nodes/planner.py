@@ -218,7 +218,7 @@ class PlannerNode(LifecycleNode):
 
 def main(args=None):
     """Run the node until Ctrl-C or SIGTERM."""
-    run_node(PlannerNode, args)
+    run_node(PlannerNode, args, name='planner')
 
 
 if __name__ == '__main__':

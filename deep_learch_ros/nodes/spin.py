@@ -23,6 +23,7 @@ import time
 import rclpy
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+import rclpy.logging
 from rclpy.signals import SignalHandlerOptions
 
 # How often the main thread looks at the stop flag while idle (s): a bound on
@@ -71,7 +72,8 @@ def _exit_after(seconds: float) -> None:
     timer.start()
 
 
-def run_node(make_node, args=None, before_destroy=None, fatal=(ValueError,)) -> None:
+def run_node(make_node, args=None, before_destroy=None, fatal=(ValueError,),
+             name: str = None) -> None:
     """
     Create the node with ``make_node()``, spin it until a stop signal, shut down cleanly.
 
@@ -81,7 +83,8 @@ def run_node(make_node, args=None, before_destroy=None, fatal=(ValueError,)) -> 
     before the node is destroyed (the learner checkpoints there). An exception
     of a ``fatal`` type while creating the node (a bad setting or file), or rclpy's
     refusal of a parameter value (out of its range, of the wrong type), ends the
-    process with status 2 and one line.
+    process with status 2 and one line, through the ROS logger ``name`` (the console,
+    and the log file under ``$ROS_LOG_DIR`` or ``~/.ros/log``).
     """
     stop = StopFlag()
     stop.install()
@@ -99,7 +102,7 @@ def run_node(make_node, args=None, before_destroy=None, fatal=(ValueError,)) -> 
     except (ParameterException, *fatal) as exc:
         if node is not None:
             raise
-        print(f'error: {exc}', file=sys.stderr)
+        rclpy.logging.get_logger(name or 'deep_learch_ros').fatal(f'error: {exc}')
         raise SystemExit(2)
     finally:
         if executor is not None:

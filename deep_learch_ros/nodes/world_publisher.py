@@ -11,22 +11,18 @@ of ``deep-learch generate --seed`` with the same type and size. A scene is publi
 
 from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import OccupancyGrid
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
 from rclpy.node import Node
 from rclpy.time import Time
 from std_srvs.srv import Trigger
 
 from .conversions import cost_to_values, make_grid
 from .diagnostics import make_status, WORLD_STATUS
-from .parameters import declare
+from .parameters import declare, float_range
 from .qos import EVERY_SCENE
 from .spin import run_node
 from ..worlds import DatasetError, KINDS, load_dataset, make_scene
 from ..worlds.generate import params_with, scene_streams
-
-
-def _float_range(low, high):
-    return [FloatingPointRange(from_value=float(low), to_value=float(high), step=0.0)]
 
 
 class WorldPublisher(Node):
@@ -46,22 +42,22 @@ class WorldPublisher(Node):
             description='scene seed', integer_range=[IntegerRange(
                 from_value=0, to_value=2 ** 31 - 1, step=1)], **ro))
         declare(self, 'resolution', 0.1, ParameterDescriptor(
-            description='metres per cell', floating_point_range=_float_range(1e-4, 100.0),
+            description='metres per cell', **float_range(1e-4, 100.0),
             **ro))
         declare(self, 'origin_x', 0.0, ParameterDescriptor(
-            description='map origin x in metres', floating_point_range=_float_range(-1e6, 1e6),
+            description='map origin x in metres', **float_range(-1e6, 1e6),
             **ro))
         declare(self, 'origin_y', 0.0, ParameterDescriptor(
-            description='map origin y in metres', floating_point_range=_float_range(-1e6, 1e6),
+            description='map origin y in metres', **float_range(-1e6, 1e6),
             **ro))
         declare(self, 'frame_id', 'map', ParameterDescriptor(
             description='frame of the grids', **ro))
         declare(self, 'cost_max', 10.0, ParameterDescriptor(
             description='cost of grid value 99 (the shared linear cost mapping)',
-            floating_point_range=_float_range(1e-6, 1e6), **ro))
+            **float_range(1e-6, 1e6), **ro))
         declare(self, 'rate', 2.0, ParameterDescriptor(
             description='scenes per second; 0 publishes only on ~/next',
-            floating_point_range=_float_range(0.0, 1000.0)))
+            **float_range(0.0, 1000.0)))
         self.add_post_set_parameters_callback(self._on_parameters_set)
 
         kind = self.get_parameter('dataset').value
@@ -133,7 +129,7 @@ class WorldPublisher(Node):
 
 def main(args=None):
     """Run the node until Ctrl-C or SIGTERM."""
-    run_node(WorldPublisher, args, fatal=(DatasetError, ValueError))
+    run_node(WorldPublisher, args, fatal=(DatasetError, ValueError), name='world_publisher')
 
 
 if __name__ == '__main__':

@@ -33,6 +33,10 @@ from .scenes import KINDS
 
 FORMAT_VERSION = 1
 
+#: The kind of a data set made of received messages: no true cost, whatever the
+#: scenes are (fully observable, lidar...), never written to a file.
+STREAM = 'stream'
+
 _ARRAYS = {
     'occupancy': (np.int8, 3),
     'true_cost': (np.float32, 3),
@@ -71,8 +75,13 @@ class Dataset:
 
     @property
     def kind(self) -> str:
-        """Return the data set type, one of :data:`.scenes.KINDS`."""
+        """Return the data set type: one of :data:`.scenes.KINDS`, or :data:`STREAM`."""
         return self.params['kind']
+
+    @property
+    def is_stream(self) -> bool:
+        """Return whether the data arrived as a stream of messages (:func:`stream_dataset`)."""
+        return self.kind == STREAM
 
     @property
     def n_scenes(self) -> int:
@@ -115,6 +124,23 @@ class Dataset:
                        row_of[self.demo_scene[keep]],
                        self.demo_cost[keep] if self.demo_cost is not None else None,
                        dict(self.params))
+
+
+def stream_dataset(occupancy: np.ndarray, demos: list, scene_ids) -> Dataset:
+    """
+    Return a :data:`STREAM` data set of received scenes and demonstrations.
+
+    ``occupancy`` int8 [N, H, W]; ``demos[i]`` the list of [n, 2] grid polylines of
+    scene i (each scene at least one); ``scene_ids`` [N] the scenes' keys (stamps).
+    """
+    paths = [p for scene in demos for p in scene]
+    scene_of = np.repeat(np.arange(len(demos), dtype=np.int64), [len(d) for d in demos])
+    offsets = np.zeros(len(paths) + 1, dtype=np.int64)
+    np.cumsum([len(p) for p in paths], out=offsets[1:])
+    return Dataset(np.asarray(occupancy, dtype=np.int8), None,
+                   np.asarray(scene_ids, dtype=np.int64), np.zeros((len(demos), 3)),
+                   np.concatenate(paths) if paths else np.empty((0, 2)), offsets, scene_of,
+                   None, {'kind': STREAM})
 
 
 def split_scenes(n_scenes: int, validation_fraction: float, seed: int):
