@@ -183,9 +183,9 @@ def test_a_run_takes_new_optimisation_settings_but_never_a_new_network(tmp_path)
     other.load_state(load_checkpoint(path), same_run=False)
     assert other.iteration == 2 and other.config.inner_steps == 7
     assert np.array_equal(other.costs(other.val.inputs), trainer.costs(trainer.val.inputs))
+    narrower = LearchTrainer(data, replace(config, width=4))
     with pytest.raises(CheckpointError, match='width'):
-        LearchTrainer(data, replace(config, width=4)).load_state(load_checkpoint(path),
-                                                                  same_run=False)
+        narrower.load_state(load_checkpoint(path), same_run=False)
 
 
 class _Exploit:

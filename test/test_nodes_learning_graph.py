@@ -1,5 +1,6 @@
 """The demonstrator and learner nodes with the rest of the graph, over real DDS."""
 
+import contextlib
 import os
 import signal
 import subprocess
@@ -85,15 +86,20 @@ def test_demonstrator_asks_the_expert_and_stamps_paths_with_the_scene(graph):
     assert not demonstrator.set_parameters([Parameter('demos_per_scene', value=0)])[0].successful
 
 
-def test_learner_trains_publishes_and_pairs_strictly_by_stamp(graph, tmp_path):
+def _learning_graph(graph, checkpoint, *learner_params):
+    """World, expert, demonstrator (6 demos a scene), learner and a probe; returns them."""
     world = _world(graph)
     _expert(graph)
     graph.add(Demonstrator(context=graph.context, parameter_overrides=[
         Parameter('demos_per_scene', value=6)]))
-    checkpoint = tmp_path / 'learner.pt'
     learner = graph.add(LearnerNode(context=graph.context, parameter_overrides=LEARNER + [
-        Parameter('checkpoint', value=str(checkpoint))]))
-    probe = graph.add(Node('probe', context=graph.context))
+        Parameter('checkpoint', value=str(checkpoint)), *learner_params]))
+    return world, learner, graph.add(Node('probe', context=graph.context))
+
+
+def test_learner_trains_publishes_and_pairs_strictly_by_stamp(graph, tmp_path):
+    checkpoint = tmp_path / 'learner.pt'
+    world, learner, probe = _learning_graph(graph, checkpoint)
     learned, occupancy, diagnostics = {}, {}, []
     probe.create_subscription(OccupancyGrid, 'learned_costmap',
                               lambda m: learned.__setitem__('last', m), LATCHED)
@@ -144,14 +150,8 @@ def test_learner_trains_publishes_and_pairs_strictly_by_stamp(graph, tmp_path):
 
 def test_learner_is_a_lifecycle_node_that_checkpoints_when_deactivated(graph, tmp_path):
     from test_nodes_planner_world import _lifecycle
-    _world(graph)
-    _expert(graph)
-    graph.add(Demonstrator(context=graph.context, parameter_overrides=[
-        Parameter('demos_per_scene', value=6)]))
     checkpoint = tmp_path / 'learner.pt'
-    learner = graph.add(LearnerNode(context=graph.context, parameter_overrides=LEARNER + [
-        Parameter('checkpoint', value=str(checkpoint)), Parameter('autostart', value=False)]))
-    probe = graph.add(Node('probe', context=graph.context))
+    _, learner, probe = _learning_graph(graph, checkpoint, Parameter('autostart', value=False))
     learned = []
     probe.create_subscription(OccupancyGrid, 'learned_costmap', learned.append, LATCHED)
     trigger = probe.create_client(Trigger, '/world_publisher/next')
@@ -189,16 +189,9 @@ def _set(graph, probe, node, **values):
     return graph.call(client, request).results
 
 
-def test_learner_settings_change_while_it_runs_and_a_resume_keeps_the_network(graph,
-                                                                             tmp_path):
-    _world(graph)
-    _expert(graph)
-    graph.add(Demonstrator(context=graph.context, parameter_overrides=[
-        Parameter('demos_per_scene', value=6)]))
+def test_learner_settings_change_at_run_time_and_a_resume_keeps_the_network(graph, tmp_path):
     checkpoint = tmp_path / 'learner.pt'
-    learner = graph.add(LearnerNode(context=graph.context, parameter_overrides=LEARNER + [
-        Parameter('checkpoint', value=str(checkpoint))]))
-    probe = graph.add(Node('probe', context=graph.context))
+    _, learner, probe = _learning_graph(graph, checkpoint)
     trigger = probe.create_client(Trigger, '/world_publisher/next')
     for _ in range(5):
         graph.call(trigger, Trigger.Request())
@@ -411,32 +404,45 @@ def _alive(pid: int) -> bool:
         return False
 
 
-def _learner_mid_iteration(tmp_path, graph, env):
-    """Start a learner process, feed it 4 scenes, return it once it is training."""
+@contextlib.contextmanager
+def _learner_mid_iteration(tmp_path):
+    """
+    Start a learner process, feed it 4 scenes; yield it when in its second iteration.
+
+    Yields (learner process, status cache, checkpoint path); afterwards nothing of the
+    learner's process group is left.
+    """
+    env = ros_env()
+    graph = RosGraph(domain_id=int(env['ROS_DOMAIN_ID']))
     checkpoint = tmp_path / 'learner.pt'
     args = [program('learner'), '--ros-args', '-p', 'model:=conv_only', '-p', 'width:=8',
             '-p', 'inner_steps:=200', '-p', 'min_scenes:=3', '-p', 'train_threads:=1',
             '-p', f'checkpoint:={checkpoint}']
-    log = open(tmp_path / 'learner.log', 'wb')
-    learner = subprocess.Popen(args, env=env, start_new_session=True, stdout=log,
-                               stderr=subprocess.STDOUT)
-    status, _ = _feed_learner(graph)
-    assert graph.spin_until(lambda: status.get('/learner', 'iteration') >= 1, 150), \
-        str(status.by_node)
-    # The next iteration starts at once and lasts as long as the first did.
-    graph.spin_until(lambda: False, 1.0)
-    return learner, status, checkpoint, log
+    with open(tmp_path / 'learner.log', 'wb') as log:
+        learner = subprocess.Popen(args, env=env, start_new_session=True, stdout=log,
+                                   stderr=subprocess.STDOUT)
+        try:
+            status, _ = _feed_learner(graph)
+            assert graph.spin_until(lambda: status.get('/learner', 'iteration') >= 1, 150), \
+                str(status.by_node)
+            # The next iteration starts at once and lasts as long as the first did.
+            graph.spin_until(lambda: False, 1.0)
+            yield learner, status, checkpoint
+        finally:
+            for sig in (signal.SIGINT, signal.SIGKILL):      # whatever is left of the group
+                try:
+                    os.killpg(learner.pid, sig)
+                    learner.wait(timeout=30)
+                except (ProcessLookupError, subprocess.TimeoutExpired):
+                    pass
+            graph.close()
 
 
 def test_learner_stops_within_two_seconds_in_the_middle_of_an_iteration(tmp_path):
     # Iterations of several seconds (launch escalates to SIGTERM 5 s after SIGINT): the
     # learner abandons the one in progress, exits 0 with its training process gone, and
     # the checkpoint holds the last finished iteration.
-    env = ros_env()
-    graph = RosGraph(domain_id=int(env['ROS_DOMAIN_ID']))
-    learner, log = None, None
-    try:
-        learner, status, checkpoint, log = _learner_mid_iteration(tmp_path, graph, env)
+    with _learner_mid_iteration(tmp_path) as (learner, status, checkpoint):
         first = status.get('/learner', 'iteration')
         started = time.monotonic()
         os.killpg(learner.pid, signal.SIGINT)        # SIGTERM takes the same path
@@ -447,24 +453,13 @@ def test_learner_stops_within_two_seconds_in_the_middle_of_an_iteration(tmp_path
         assert not _group_alive(learner.pid), 'the training process outlived the node'
         assert load_checkpoint(str(checkpoint))['iteration'] >= first
         assert status.get('/learner', 'iteration') == first, 'the test needs longer iterations'
-    finally:
-        if learner is not None and learner.poll() is None:
-            os.killpg(learner.pid, signal.SIGINT)
-            learner.wait(timeout=30)
-        graph.close()
-        if log is not None:
-            log.close()
     assert b'training process died' not in (tmp_path / 'learner.log').read_bytes()
 
 
 def test_the_training_process_ends_with_a_learner_killed_mid_iteration(tmp_path):
     # SIGKILL to the learner alone (not its group): its training process, in the middle
     # of an iteration, must not train on as an orphan.
-    env = ros_env()
-    graph = RosGraph(domain_id=int(env['ROS_DOMAIN_ID']))
-    learner, log = None, None
-    try:
-        learner, status, checkpoint, log = _learner_mid_iteration(tmp_path, graph, env)
+    with _learner_mid_iteration(tmp_path) as (learner, status, checkpoint):
         children = subprocess.run(['pgrep', '-P', str(learner.pid), '-f', 'spawn_main'],
                                   capture_output=True, text=True).stdout.split()
         assert len(children) == 1, children
@@ -476,16 +471,6 @@ def test_the_training_process_ends_with_a_learner_killed_mid_iteration(tmp_path)
             time.sleep(0.05)
         assert not _alive(trainer), 'the training process outlived its learner by 2 s'
         assert load_checkpoint(str(checkpoint))['iteration'] >= 1
-    finally:
-        if learner is not None:
-            try:
-                os.killpg(learner.pid, signal.SIGKILL)     # whatever is left of the group
-            except ProcessLookupError:
-                pass
-            learner.wait(timeout=10)
-        graph.close()
-        if log is not None:
-            log.close()
 
 
 def test_learner_keeps_a_corrupt_journal_and_checkpoint_aside(tmp_path):

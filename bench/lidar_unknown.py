@@ -1,0 +1,58 @@
+"""
+What pricing the unknown cells can buy on the lidar set's success rate, without learning.
+
+Usage: python bench/lidar_unknown.py [--scenes 800] [--seed 0] [--penalties 0,0.5,1,2,4,8,16]
+
+The quality benchmark's lidar data (``--scenes`` scenes of seed ``seed + 1000``, the
+trainer's seeded 0.2 split held out), planned on two hand-made costs plus ``p`` on
+every unknown cell: the true cost's formula on the seen obstacles (``sensor``) and
+cost 1 (``constant``), occupied cells lethal. Prints the share of unknown cells and of
+demonstrations that start in one, then success, true-cost ratio and rank correlation
+for each ``p``: how far a cost that prices what it cannot see gets towards the goal.
+"""
+
+import argparse
+import os
+import sys
+
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), '..'))
+
+from deep_learch_ros.learning.costmaps import reference_costs  # noqa: E402
+from deep_learch_ros.learning.functional_gradient import margin_maps  # noqa: E402
+from deep_learch_ros.learning.metrics import evaluate  # noqa: E402
+from deep_learch_ros.worlds import generate_dataset  # noqa: E402
+from deep_learch_ros.worlds.dataset import split_scenes  # noqa: E402
+from deep_learch_ros.worlds.occupancy import UNKNOWN  # noqa: E402
+from learning_quality import YARDSTICK_MARGIN  # noqa: E402
+import numpy as np  # noqa: E402
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
+    parser.add_argument('--scenes', type=int, default=800)
+    parser.add_argument('--seed', type=int, default=0)
+    parser.add_argument('--penalties', default='0,0.5,1,2,4,8,16')
+    args = parser.parse_args(argv)
+    data = generate_dataset('lidar', args.scenes, args.seed + 1000)
+    val = data.subset(split_scenes(data.n_scenes, 0.2, args.seed)[1])
+    margins = margin_maps(val, *YARDSTICK_MARGIN)
+    unknown = val.occupancy == UNKNOWN
+    size = val.occupancy.shape[1]
+    starts = np.clip(val.demo_points[val.demo_offsets[:-1]].astype(int), 0, size - 1)
+    goals = np.clip(val.demo_points[val.demo_offsets[1:] - 1].astype(int), 0, size - 1)
+    at = (lambda p: unknown[val.demo_scene, p[:, 1], p[:, 0]])
+    print(f'{val.n_scenes} held-out scenes: unknown cells {unknown.mean():.3f}; '
+          f'demonstrations starting in one {at(starts).mean():.3f}, ending in one '
+          f'{at(goals).mean():.3f}, either {(at(starts) | at(goals)).mean():.3f}')
+    print('| cost | p on unknown cells | success | true-cost ratio | rank corr. |')
+    print('|---|---|---|---|---|')
+    for name in ('sensor', 'constant'):
+        base = reference_costs(name, val)
+        for p in (float(x) for x in args.penalties.split(',')):
+            m = evaluate(base + p * unknown, margins, val, 0.05, True)
+            print(f'| {name} | {p:g} | {m["success_rate"]:.3f} | {m["cost_ratio"]:.3f} | '
+                  f'{m["rank_correlation"]:.3f} |', flush=True)
+
+
+if __name__ == '__main__':
+    main()
