@@ -59,7 +59,7 @@ def main(argv=None):
 
         def scipy_dijkstra():
             graph = corner_graph(cost)
-            dijkstra(graph, directed=False, indices=size * (size + 1) + size)
+            dijkstra(graph, directed=True, indices=size * (size + 1) + size)   # symmetric
 
         scipy_t = _median_seconds(scipy_dijkstra, args.repeats)
         nodes = (size + 1) ** 2

@@ -16,42 +16,47 @@ from scipy.sparse.csgraph import dijkstra
 from .geometry import closed_corners
 
 
+#: The 8 neighbours of a corner node: (row step, column step).
+_STEPS = ((-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1))
+
+
 def corner_graph(cost: np.ndarray) -> sp.csr_matrix:
-    """Undirected 8-connected corner graph of ``cost`` [H, W] as a CSR matrix."""
+    """
+    Return the 8-connected corner graph of ``cost`` [H, W]: CSR, every edge both ways.
+
+    Built row by row as CSR directly: node k's neighbours in the order of
+    :data:`_STEPS` (sorted columns), so there is nothing to sort or sum. The matrix
+    is symmetric: search it with ``dijkstra(..., directed=True)``; ``directed=False``
+    would add its transpose again and double the work.
+    """
+    cost = np.asarray(cost, dtype=np.float64)
     h, w = cost.shape
     padded = np.full((h + 2, w + 2), np.inf)
     padded[1:-1, 1:-1] = cost
-    node = np.arange((h + 1) * (w + 1)).reshape(h + 1, w + 1)
-    # Horizontal edges (i, j)-(i, j+1): cells (i-1, j) and (i, j).
-    horiz = np.minimum(padded[:-1, 1:-1], padded[1:, 1:-1])
-    # Vertical edges (i, j)-(i+1, j): cells (i, j-1) and (i, j).
-    vert = np.minimum(padded[1:-1, :-1], padded[1:-1, 1:])
-    diag = np.sqrt(2.0) * cost
-    closed = closed_corners(cost).ravel()
-    parts = [
-        (node[:, :-1], node[:, 1:], horiz),
-        (node[:-1, :], node[1:, :], vert),
-        (node[:-1, :-1], node[1:, 1:], diag),      # (i, j)-(i+1, j+1) crosses cell (i, j)
-        (node[:-1, 1:], node[1:, :-1], diag),      # (i, j+1)-(i+1, j) crosses cell (i, j)
-    ]
-    rows, cols, weights = [], [], []
-    for src, dst, wgt in parts:
-        keep = np.isfinite(wgt) & ~closed[src] & ~closed[dst]
-        rows.append(src[keep])
-        cols.append(dst[keep])
-        weights.append(wgt[keep])
-    rows = np.concatenate(rows)
-    cols = np.concatenate(cols)
-    weights = np.concatenate(weights)
+    # Corner (i, j) touches cells (i-1, j-1), (i-1, j), (i, j-1), (i, j): padded
+    # [i, j], [i, j+1], [i+1, j], [i+1, j+1].
+    up_left, up_right = padded[:-1, :-1], padded[:-1, 1:]
+    down_left, down_right = padded[1:, :-1], padded[1:, 1:]
+    weights = {(-1, -1): np.sqrt(2.0) * up_left, (-1, 1): np.sqrt(2.0) * up_right,
+               (1, -1): np.sqrt(2.0) * down_left, (1, 1): np.sqrt(2.0) * down_right,
+               (-1, 0): np.minimum(up_left, up_right), (1, 0): np.minimum(down_left, down_right),
+               (0, -1): np.minimum(up_left, down_left), (0, 1): np.minimum(up_right, down_right)}
+    closed = np.pad(closed_corners(cost), 1, constant_values=True)   # off the map: closed
+    weight = np.stack([weights[step] for step in _STEPS], axis=-1)
+    keep = np.stack([~closed[1 + di:h + 2 + di, 1 + dj:w + 2 + dj] for di, dj in _STEPS],
+                    axis=-1)
+    keep &= np.isfinite(weight) & ~closed[1:-1, 1:-1, None]
     n = (h + 1) * (w + 1)
-    return sp.csr_matrix((np.concatenate([weights, weights]),
-                          (np.concatenate([rows, cols]), np.concatenate([cols, rows]))),
-                         shape=(n, n))
+    offsets = np.array([di * (w + 1) + dj for di, dj in _STEPS], dtype=np.int32)
+    index = np.arange(n, dtype=np.int32).reshape(h + 1, w + 1, 1) + offsets
+    indptr = np.zeros(n + 1, dtype=np.int32)
+    np.cumsum(keep.sum(axis=2).ravel(), out=indptr[1:])
+    return sp.csr_matrix((weight[keep], index[keep], indptr), shape=(n, n))
 
 
 def corner_distances(cost: np.ndarray, goal_node) -> np.ndarray:
     """Dijkstra distances [H + 1, W + 1] from corner ``goal_node`` = (x, y) integers."""
     h, w = cost.shape
     x, y = goal_node
-    dist = dijkstra(corner_graph(cost), directed=False, indices=int(y) * (w + 1) + int(x))
+    dist = dijkstra(corner_graph(cost), directed=True, indices=int(y) * (w + 1) + int(x))
     return dist.reshape(h + 1, w + 1)
