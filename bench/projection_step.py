@@ -1,0 +1,86 @@
+"""
+The projection's Adam step against a bare PyTorch training step of the same network.
+
+Usage: python bench/projection_step.py [--steps 200] [--repeats 5] [--width 16]
+                                       [--threads 1] [--out bench/results/projection_step.json]
+
+For each network, on 32x32 fully observable scenes with a batch of 32 (the package's
+defaults): the bare step (a fixed batch: forward, masked squared loss, backward, Adam;
+nothing else) and the projection's step (``LearchTrainer.project``: batch drawn,
+indexed and transformed by a random symmetry, proximal and weight-decay terms),
+median seconds a step over ``--repeats`` runs of ``--steps`` steps, in one process
+one after the other, and their ratio.
+"""
+
+import argparse
+import os
+import statistics
+import sys
+import time
+
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), '..'))
+
+from common import default_out, write_report  # noqa: E402
+
+from deep_learch_ros.learning.networks import NETWORKS  # noqa: E402
+from deep_learch_ros.learning.trainer import LearchTrainer, TrainConfig  # noqa: E402
+from deep_learch_ros.worlds import DemoParams, generate_dataset  # noqa: E402
+import numpy as np  # noqa: E402
+import torch  # noqa: E402
+
+
+def bare_step_seconds(trainer, targets, mask, steps: int) -> float:
+    """Seconds a step of plain training on one fixed batch of the projection's size."""
+    net = trainer.net
+    batch = min(trainer.config.batch_scenes, len(targets))
+    x = trainer.train.inputs[:batch]
+    y = torch.from_numpy(targets[:batch])
+    m = torch.from_numpy(mask[:batch])
+    optimiser = torch.optim.Adam(net.parameters(), lr=trainer.config.learning_rate)
+    net.train()
+    start = time.perf_counter()
+    for _ in range(steps):
+        loss = 0.5 * ((net.log_cost(x) - y)[m] ** 2).mean()
+        optimiser.zero_grad(set_to_none=True)
+        loss.backward()
+        optimiser.step()
+    return (time.perf_counter() - start) / steps
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
+    parser.add_argument('--steps', type=int, default=200)
+    parser.add_argument('--repeats', type=int, default=5)
+    parser.add_argument('--width', type=int, default=16)
+    parser.add_argument('--threads', type=int, default=1)
+    parser.add_argument('--out', default=default_out('projection_step'))
+    args = parser.parse_args(argv)
+    torch.set_num_threads(args.threads)
+    data = generate_dataset('fully_observable', 80, 0, demo_params=DemoParams(per_scene=10))
+    rows = []
+    for name in NETWORKS:
+        trainer = LearchTrainer(data, TrainConfig(model=name, width=args.width,
+                                                  inner_steps=args.steps))
+        costs, plans = trainer.loss_augmented_plans()
+        rng = np.random.default_rng(0)
+        targets = np.log(costs.clip(0.05, 1e3)) + rng.normal(0, 0.1, costs.shape)
+        mask = np.isfinite(targets) & (rng.random(costs.shape) < 0.3)
+        targets = np.where(mask, targets, 0.0)
+        bare, projection = [], []
+        for _ in range(args.repeats):
+            bare.append(bare_step_seconds(trainer, targets, mask, args.steps))
+            start = time.perf_counter()
+            trainer.project(targets, mask)
+            projection.append((time.perf_counter() - start) / args.steps)
+        row = {'network': name, 'width': args.width, 'threads': args.threads,
+               'bare_step_ms': statistics.median(bare) * 1e3,
+               'projection_step_ms': statistics.median(projection) * 1e3}
+        row['ratio'] = row['projection_step_ms'] / row['bare_step_ms']
+        rows.append(row)
+        print(f'{name:>20}: bare {row["bare_step_ms"]:.2f} ms, projection '
+              f'{row["projection_step_ms"]:.2f} ms a step, ratio {row["ratio"]:.2f}', flush=True)
+    write_report(args.out, {'rows': rows, 'steps': args.steps, 'repeats': args.repeats})
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,77 @@
+"""
+Where the learned cost's rank correlation is lost: the halo, the far field, the valley.
+
+Usage: python bench/rank_analysis.py [--kind fully_observable] [--scenes 400]
+                                     [--iterations 15] [--seed 0] [--set key=value ...]
+
+Trains the package's defaults (with the ``--set`` overrides) as
+``bench/learning_quality.py`` does (data seed ``seed + 1000``, the seeded 0.2 split),
+then, on the held-out scenes, averaged over scenes: the metric itself (Spearman over
+the free cells); the same over the halo alone (free cells whose true cost is above
+free space's); the share of far-field cells (true cost at its least: all tied); the
+metric with the learned far field set to its median; the share of halo cells learned
+below the least learned cost of the deep far field (more than 7 cells from an
+obstacle): the valley; and the mean learned cost of the near far field (within 7
+cells) over the deep far field's.
+"""
+
+import argparse
+from dataclasses import replace
+import os
+import sys
+
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), '..'))
+
+from deep_learch_ros.learning.metrics import rank_correlation  # noqa: E402
+from deep_learch_ros.learning.trainer import LearchTrainer, TrainConfig  # noqa: E402
+from deep_learch_ros.worlds import generate_dataset  # noqa: E402
+from deep_learch_ros.worlds.occupancy import OCCUPIED  # noqa: E402
+from learning_quality import parse_overrides  # noqa: E402
+import numpy as np  # noqa: E402
+from scipy.ndimage import distance_transform_edt  # noqa: E402
+
+
+def rank_parts(costs: np.ndarray, dataset) -> dict:
+    """Return the parts of the rank correlation of ``costs`` [N, H, W] (see the module)."""
+    parts = {'metric': [], 'halo_only': [], 'far_share': [], 'far_flattened': [],
+             'halo_below_far': [], 'near_far_over_deep_far': []}
+    for s in range(dataset.n_scenes):
+        true = dataset.true_cost[s].astype(np.float64)
+        free = np.isfinite(true) & (dataset.occupancy[s] != OCCUPIED)
+        far = free & (true <= true[free].min() + 1e-9)
+        halo = free & ~far
+        c = costs[s]
+        parts['metric'].append(rank_correlation(c[free], true[free]))
+        if halo.sum() > 3:
+            parts['halo_only'].append(rank_correlation(c[halo], true[halo]))
+        parts['far_share'].append(far.sum() / free.sum())
+        flat = np.where(far, np.median(c[far]), c)
+        parts['far_flattened'].append(rank_correlation(flat[free], true[free]))
+        distance = distance_transform_edt(dataset.occupancy[s] != OCCUPIED)
+        near, deep = far & (distance <= 7), far & (distance > 7)
+        if halo.any() and deep.any():
+            parts['halo_below_far'].append(np.mean(c[halo] < c[deep].min()))
+            if near.any():
+                parts['near_far_over_deep_far'].append(c[near].mean() / c[deep].mean())
+    return {k: float(np.mean(v)) if v else float('nan') for k, v in parts.items()}
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
+    parser.add_argument('--kind', default='fully_observable')
+    parser.add_argument('--scenes', type=int, default=400)
+    parser.add_argument('--iterations', type=int, default=15)
+    parser.add_argument('--seed', type=int, default=0)
+    parser.add_argument('--set', nargs='*', default=[], metavar='KEY=VALUE')
+    args = parser.parse_args(argv)
+    config = replace(TrainConfig(), **parse_overrides(args.set))
+    data = generate_dataset(args.kind, args.scenes, args.seed + 1000)
+    trainer = LearchTrainer(data, replace(config, seed=args.seed, split_seed=args.seed))
+    trainer.run(args.iterations)
+    parts = rank_parts(trainer.costs(trainer.val.inputs), trainer.val.data)
+    for key, value in parts.items():
+        print(f'{key:>24}: {value:.4f}')
+
+
+if __name__ == '__main__':
+    main()
