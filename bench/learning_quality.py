@@ -90,8 +90,8 @@ def other_shape_rows(trainer, n_scenes, seed) -> dict:
         data = other_shapes_dataset(family, n_scenes, seed)
         margins = margin_maps(data, *YARDSTICK_MARGIN)
         floor = trainer.config.augmented_floor
-        rows[f'{family}: learned'] = evaluate(predict_costs(trainer.net, data.occupancy),
-                                              margins, data, floor, True)
+        learned = predict_costs(trainer.result_network(), data.occupancy)
+        rows[f'{family}: learned'] = evaluate(learned, margins, data, floor, True)
         rows[f'{family}: true'] = evaluate(reference_costs('true', data), margins, data, floor)
         rows[f'{family}: constant'] = evaluate(reference_costs('constant', data), margins,
                                                data, floor)

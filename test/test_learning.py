@@ -188,6 +188,41 @@ def test_a_run_takes_new_optimisation_settings_but_never_a_new_network(tmp_path)
         narrower.load_state(load_checkpoint(path), same_run=False)
 
 
+def test_the_averaged_result_is_the_moving_average_of_the_iterations_weights(tmp_path):
+    data = small_dataset()
+    plain = TrainConfig(model='conv_only', width=8, inner_steps=4, seed=5)
+    # Averaging leaves training alone: the plain run's weights after each iteration.
+    reference = LearchTrainer(data, plain)
+    weights = []
+    for _ in range(3):
+        reference.step()
+        weights.append({k: v.clone() for k, v in reference.net.state_dict().items()})
+    averaged = LearchTrainer(data, replace(plain, average=0.5))
+    averaged.run(3)
+    expected = {k: 0.25 * weights[0][k] + 0.25 * weights[1][k] + 0.5 * weights[2][k]
+                for k in weights[0]}
+    for key, value in averaged.result_network().state_dict().items():
+        if value.dtype.is_floating_point:
+            assert torch.allclose(value, expected[key], atol=1e-6), key
+            assert torch.allclose(averaged.net.state_dict()[key], weights[2][key], atol=1e-6)
+    # What is evaluated, published and checkpointed is the average; a resumed run goes
+    # on from the last weights and the average alike.
+    path = tmp_path / 'averaged.pt'
+    first = LearchTrainer(data, replace(plain, average=0.5))
+    first.run(2)
+    save_checkpoint(first.state(), path)
+    net, _ = network_from_checkpoint(load_checkpoint(path), 16)
+    with torch.no_grad():
+        assert torch.equal(net(first.val.inputs), first.result_network().eval()(first.val.inputs))
+    resumed = LearchTrainer(data, replace(plain, average=0.5))
+    resumed.load_state(load_checkpoint(path))
+    resumed.run(3)
+    assert np.allclose(resumed.costs(resumed.val.inputs), averaged.costs(averaged.val.inputs),
+                       rtol=1e-5)
+    assert resumed.history[-1]['rank_correlation'] == pytest.approx(
+        averaged.history[-1]['rank_correlation'], rel=1e-5)
+
+
 class _Exploit:
     def __init__(self, marker):
         self.marker = marker

@@ -216,7 +216,8 @@ class OnlineLearch:
         # The wall clock, not the monotonic one: a subscriber in another process compares.
         row = dict(row, n_scenes=int(data.n_scenes), n_demos=int(data.n_demos),
                    finished_unix=time.time())
-        weights = {k: v.detach().cpu().numpy() for k, v in self.trainer.net.state_dict().items()}
+        result = self.trainer.result_network()
+        weights = {k: v.detach().cpu().numpy() for k, v in result.state_dict().items()}
         return Trained(row, weights, note)
 
     def save(self, path: str):

@@ -21,6 +21,7 @@ the projection's batches (a numpy generator whose state is checkpointed), so a
 run resumed from its checkpoint continues exactly as an uninterrupted one.
 """
 
+import copy
 from dataclasses import asdict, dataclass, field, fields
 import time
 
@@ -87,6 +88,10 @@ class TrainConfig:
     lethal_occupied: bool = _setting(True, 'plan with the occupied cells lethal, in training '
                                      "and evaluation alike (off: the paper's all-learned "
                                      'setting)')
+    average: float = _setting(0.0, 'decay of a moving average of the weights over iterations, '
+                              'the network evaluated, published and checkpointed as the '
+                              "result (training goes on from the last iteration's); 0: the "
+                              "last iteration's weights")
 
     def __post_init__(self):
         problems = []
@@ -104,6 +109,8 @@ class TrainConfig:
         for name in ('proximal', 'weight_decay', 'margin_scale'):
             if not getattr(self, name) >= 0:
                 problems.append(f'{name} must be non-negative')
+        if not 0 <= self.average < 1:
+            problems.append('average must lie in [0, 1)')
         if self.padding not in PADDINGS:
             problems.append(f'padding must be one of {", ".join(PADDINGS)}')
         if self.upsample not in UPSAMPLING:
@@ -229,6 +236,7 @@ class LearchTrainer:
         self.set_data(dataset, split)
         torch.manual_seed(config.seed)
         self.net = self._new_network(size)
+        self.averaged = None        # the moving average of the weights, when averaging
         self.rng = np.random.default_rng(config.seed)
         self.iteration = 0
         self.history = []
@@ -281,9 +289,30 @@ class LearchTrainer:
             self.val = _Split(self.val.data, config, self.device, cache)
 
     # ------------------------------------------------------------------ costs
+    def result_network(self):
+        """Return the network that is the run's result: the average when averaging."""
+        return self.net if self.averaged is None else self.averaged
+
     def costs(self, inputs: torch.Tensor) -> np.ndarray:
-        """Return the network's costs [N, H, W] (float64) for inputs [N, C, H, W], eval mode."""
-        return predict_costs(self.net, inputs)
+        """Return the result's costs [N, H, W] (float64) for inputs [N, C, H, W], eval mode."""
+        return predict_costs(self.result_network(), inputs)
+
+    def _average(self) -> None:
+        """Fold the new weights into the moving average (its first value: them)."""
+        decay = self.config.average
+        if not decay:
+            self.averaged = None
+            return
+        if self.averaged is None:
+            self.averaged = copy.deepcopy(self.net)
+            return
+        new = self.net.state_dict()
+        with torch.no_grad():
+            for key, value in self.averaged.state_dict().items():
+                if value.dtype.is_floating_point:
+                    value.mul_(decay).add_(new[key], alpha=1.0 - decay)
+                else:                   # BatchNorm's step counter
+                    value.copy_(new[key])
 
     # ------------------------------------------------------------- iteration
     def project(self, targets: np.ndarray, mask: np.ndarray) -> float:
@@ -328,7 +357,7 @@ class LearchTrainer:
 
         (``log c`` in place of ``c`` when learning in log space.)
         """
-        pred = self.costs(self.train.inputs)
+        pred = predict_costs(self.net, self.train.inputs)
         if self.config.exponentiated:
             pred = np.log(pred)
         return float(0.5 * ((pred - targets)[mask] ** 2).mean())
@@ -357,7 +386,8 @@ class LearchTrainer:
         """
         cfg = self.config
         data = self.train.data
-        costs = planning_costs(self.costs(self.train.inputs), data.occupancy,
+        # The loss-augmented plans of the network being trained (not of an average).
+        costs = planning_costs(predict_costs(self.net, self.train.inputs), data.occupancy,
                                cfg.lethal_occupied)
         aug = augmented_costs(costs, self.train.margins, data.demo_scene, cfg.augmented_floor)
         return costs, plan_many(aug, self.train.starts, self.train.goals)
@@ -384,6 +414,7 @@ class LearchTrainer:
             torch.manual_seed(cfg.seed + 1 + self.iteration)
             self.net = self._new_network(costs.shape[1])
         regression_loss = self.project(targets, mask)
+        self._average()
         t3 = time.perf_counter()
         self.iteration += 1
         return self._record({'plans': data.n_demos, 'seconds': t3 - t0,
@@ -401,10 +432,19 @@ class LearchTrainer:
 
     # ---------------------------------------------------------- checkpoints
     def state(self) -> dict:
-        """Return the checkpoint dict of this run (see :mod:`.checkpoint`)."""
-        return {'config': asdict(self.config), 'model_state': self.net.state_dict(),
-                'iteration': self.iteration, 'rng_state': self.rng.bit_generator.state,
-                'history': [dict(row) for row in self.history], 'data': self.fingerprint}
+        """
+        Return the checkpoint dict of this run (see :mod:`.checkpoint`).
+
+        ``model_state`` is the result (:meth:`result_network`), what a user of the
+        checkpoint gets; when averaging, ``training_state`` holds the weights training
+        goes on from.
+        """
+        state = {'config': asdict(self.config), 'model_state': self.result_network().state_dict(),
+                 'iteration': self.iteration, 'rng_state': self.rng.bit_generator.state,
+                 'history': [dict(row) for row in self.history], 'data': self.fingerprint}
+        if self.averaged is not None:
+            state['training_state'] = self.net.state_dict()
+        return state
 
     def load_state(self, state: dict, same_run: bool = True) -> None:
         """
@@ -424,7 +464,11 @@ class LearchTrainer:
         if state['data'] != self.fingerprint:
             raise CheckpointError('the checkpoint was trained on another data set')
         try:
-            self.net.load_state_dict(state['model_state'])
+            self.net.load_state_dict(state.get('training_state', state['model_state']))
+            self.averaged = None
+            if 'training_state' in state and self.config.average:
+                self.averaged = copy.deepcopy(self.net)
+                self.averaged.load_state_dict(state['model_state'])
         except (RuntimeError, KeyError, TypeError) as exc:
             raise CheckpointError(f'the checkpoint does not fit the {self.config.model} '
                                   f'network ({str(exc).splitlines()[0][:150]})')

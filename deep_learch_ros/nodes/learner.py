@@ -62,7 +62,8 @@ LIVE_SETTINGS = {
     'learning_rate': (1e-9, 10.0), 'proximal': (0.0, 1e6), 'weight_decay': (0.0, 1e6),
     'eta': (1e-9, 100.0), 'eta_m': (1e-9, 1e6), 'margin_scale': (0.0, 100.0),
     'margin_sigma': (1e-3, 1e3), 'augmented_floor': (1e-9, 1e3),
-    'validation_fraction': (1e-3, 0.999), 'eta_schedule': None, 'augment': None,
+    'validation_fraction': (1e-3, 0.999), 'average': (0.0, 0.999), 'eta_schedule': None,
+    'augment': None,
     'lethal_occupied': None}
 
 #: The buffer's limits (all may change while the node runs) and the least value of each.
