@@ -23,28 +23,21 @@ from common import default_out, write_report  # noqa: E402
 
 from deep_learch_ros.learning.functional_gradient import margin_maps  # noqa: E402
 from deep_learch_ros.learning.metrics import evaluate  # noqa: E402
-from deep_learch_ros.learning.trainer import (LearchTrainer, predict_costs,  # noqa: E402
-                                              TrainConfig)
-from deep_learch_ros.worlds import generate_dataset  # noqa: E402
-from learning_quality import parse_overrides, YARDSTICK_MARGIN  # noqa: E402
+from deep_learch_ros.learning.trainer import predict_costs, TrainConfig  # noqa: E402
+from learning_quality import (add_run_arguments, parse_overrides,  # noqa: E402
+                              quality_trainer, YARDSTICK_MARGIN)
 
 KEYS = ('cost_ratio', 'success_rate', 'rank_correlation', 'val_loss_scaled')
 
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
-    parser.add_argument('--kind', default='fully_observable')
-    parser.add_argument('--scenes', type=int, default=800)
-    parser.add_argument('--iterations', type=int, default=30)
-    parser.add_argument('--seed', type=int, default=0)
+    add_run_arguments(parser, scenes=800, iterations=30)
     parser.add_argument('--average', type=float, default=0.7)
-    parser.add_argument('--set', nargs='*', default=[], metavar='KEY=VALUE')
     parser.add_argument('--out', default=default_out('averaging'))
     args = parser.parse_args(argv)
-    config = replace(TrainConfig(), **parse_overrides(args.set), average=args.average,
-                     seed=args.seed, split_seed=args.seed)
-    data = generate_dataset(args.kind, args.scenes, args.seed + 1000)
-    trainer = LearchTrainer(data, config)
+    config = replace(TrainConfig(), **parse_overrides(args.set), average=args.average)
+    trainer = quality_trainer(args.kind, args.scenes, args.seed, config)
     margins = margin_maps(trainer.val.data, *YARDSTICK_MARGIN)
     rows = []
     for _ in range(args.iterations):

@@ -63,6 +63,27 @@ def parse_overrides(items) -> dict:
     return out
 
 
+def quality_data(kind: str, n_scenes: int, seed: int):
+    """Return the benchmark's data set of ``kind`` for run ``seed`` (data seed seed + 1000)."""
+    return generate_dataset(kind, n_scenes, seed + 1000)
+
+
+def quality_trainer(kind: str, n_scenes: int, seed: int, config: TrainConfig) -> LearchTrainer:
+    """Return the trainer of run ``seed``: its data set, network seed and split seed."""
+    return LearchTrainer(quality_data(kind, n_scenes, seed),
+                         replace(config, seed=seed, split_seed=seed))
+
+
+def add_run_arguments(parser, scenes: int, iterations: int) -> None:
+    """Add one run's arguments: --kind, --scenes, --iterations, --seed, --set."""
+    parser.add_argument('--kind', default='fully_observable')
+    parser.add_argument('--scenes', type=int, default=scenes)
+    parser.add_argument('--iterations', type=int, default=iterations)
+    parser.add_argument('--seed', type=int, default=0)
+    parser.add_argument('--set', nargs='*', default=[], metavar='KEY=VALUE',
+                        help='TrainConfig overrides, e.g. inner_steps=500 model=conv_only')
+
+
 def rows_for(trainer, kind) -> dict:
     """Evaluate the trained network and the references on the held-out scenes."""
     cfg = trainer.config
@@ -132,8 +153,7 @@ def main(argv=None):
         per_seed = []
         for seed in (int(s) for s in args.seeds.split(',')):
             t0 = time.perf_counter()
-            data = generate_dataset(kind, args.scenes, seed + 1000)
-            trainer = LearchTrainer(data, replace(config, seed=seed, split_seed=seed))
+            trainer = quality_trainer(kind, args.scenes, seed, config)
             trainer.run(args.iterations)
             rows = rows_for(trainer, kind)
             if kind == 'fully_observable' and args.other_shapes:

@@ -20,10 +20,10 @@ sys.path.insert(0, os.path.join(os.path.dirname(__file__), '..'))
 from deep_learch_ros.learning.costmaps import reference_costs  # noqa: E402
 from deep_learch_ros.learning.functional_gradient import margin_maps  # noqa: E402
 from deep_learch_ros.learning.metrics import evaluate  # noqa: E402
-from deep_learch_ros.worlds import generate_dataset  # noqa: E402
+from deep_learch_ros.learning.trainer import TrainConfig  # noqa: E402
 from deep_learch_ros.worlds.dataset import split_scenes  # noqa: E402
 from deep_learch_ros.worlds.occupancy import UNKNOWN  # noqa: E402
-from learning_quality import YARDSTICK_MARGIN  # noqa: E402
+from learning_quality import quality_data, YARDSTICK_MARGIN  # noqa: E402
 import numpy as np  # noqa: E402
 
 
@@ -33,8 +33,9 @@ def main(argv=None):
     parser.add_argument('--seed', type=int, default=0)
     parser.add_argument('--penalties', default='0,0.5,1,2,4,8,16')
     args = parser.parse_args(argv)
-    data = generate_dataset('lidar', args.scenes, args.seed + 1000)
-    val = data.subset(split_scenes(data.n_scenes, 0.2, args.seed)[1])
+    data = quality_data('lidar', args.scenes, args.seed)
+    val = data.subset(split_scenes(data.n_scenes, TrainConfig().validation_fraction,
+                                   args.seed)[1])
     margins = margin_maps(val, *YARDSTICK_MARGIN)
     unknown = val.occupancy == UNKNOWN
     size = val.occupancy.shape[1]

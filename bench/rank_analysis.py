@@ -23,10 +23,9 @@ import sys
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), '..'))
 
 from deep_learch_ros.learning.metrics import rank_correlation  # noqa: E402
-from deep_learch_ros.learning.trainer import LearchTrainer, TrainConfig  # noqa: E402
-from deep_learch_ros.worlds import generate_dataset  # noqa: E402
+from deep_learch_ros.learning.trainer import TrainConfig  # noqa: E402
 from deep_learch_ros.worlds.occupancy import OCCUPIED  # noqa: E402
-from learning_quality import parse_overrides  # noqa: E402
+from learning_quality import add_run_arguments, parse_overrides, quality_trainer  # noqa: E402
 import numpy as np  # noqa: E402
 from scipy.ndimage import distance_transform_edt  # noqa: E402
 
@@ -58,15 +57,10 @@ def rank_parts(costs: np.ndarray, dataset) -> dict:
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
-    parser.add_argument('--kind', default='fully_observable')
-    parser.add_argument('--scenes', type=int, default=400)
-    parser.add_argument('--iterations', type=int, default=15)
-    parser.add_argument('--seed', type=int, default=0)
-    parser.add_argument('--set', nargs='*', default=[], metavar='KEY=VALUE')
+    add_run_arguments(parser, scenes=400, iterations=15)
     args = parser.parse_args(argv)
     config = replace(TrainConfig(), **parse_overrides(args.set))
-    data = generate_dataset(args.kind, args.scenes, args.seed + 1000)
-    trainer = LearchTrainer(data, replace(config, seed=args.seed, split_seed=args.seed))
+    trainer = quality_trainer(args.kind, args.scenes, args.seed, config)
     trainer.run(args.iterations)
     parts = rank_parts(trainer.costs(trainer.val.inputs), trainer.val.data)
     for key, value in parts.items():

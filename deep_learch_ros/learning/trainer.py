@@ -258,14 +258,18 @@ class LearchTrainer:
                                  self.config.split_seed)
         train, val = split
         self.fingerprint = data_fingerprint(dataset)
-        cache = self._margin_cache if dataset.is_stream else None
-        self.train = _Split(dataset.subset(train), self.config, self.device, cache)
-        self.val = _Split(dataset.subset(val), self.config, self.device, cache)
+        self._make_splits(dataset.subset(train), dataset.subset(val))
+        if self.train.data.n_demos == 0:
+            raise ValueError('the training split has no demonstrations')
+
+    def _make_splits(self, train, val) -> None:
+        """Make both sides of the split (a stream's margin maps kept across calls)."""
+        cache = self._margin_cache if train.is_stream else None
+        self.train = _Split(train, self.config, self.device, cache)
+        self.val = _Split(val, self.config, self.device, cache)
         if cache is not None:       # forget the demonstrations no longer in the data
             self._margin_cache = {k: cache[k] for k in self.train.cache_keys
                                   + self.val.cache_keys}
-        if self.train.data.n_demos == 0:
-            raise ValueError('the training split has no demonstrations')
 
     def set_config(self, config: 'TrainConfig') -> None:
         """
@@ -284,9 +288,7 @@ class LearchTrainer:
         self.config = config
         if margin != old_margin:
             self._margin_cache = {}
-            cache = self._margin_cache if self.train.data.is_stream else None
-            self.train = _Split(self.train.data, config, self.device, cache)
-            self.val = _Split(self.val.data, config, self.device, cache)
+            self._make_splits(self.train.data, self.val.data)
 
     # ------------------------------------------------------------------ costs
     def result_network(self):

@@ -22,12 +22,12 @@ from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import OccupancyGrid, Path
 from nav_msgs.srv import GetPlan
 import numpy as np
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 
 from .conversions import (grid_to_metres, grid_values, GridMessageError, LETHAL, stamp_key)
 from .diagnostics import DEMONSTRATOR_STATUS, make_status
-from .parameters import declare
+from .parameters import declare, float_range, int_range
 from .qos import DEMONSTRATIONS, EVERY_SCENE
 from .spin import run_node
 from ..worlds.demonstrations import draw_pairs
@@ -40,31 +40,29 @@ class Demonstrator(Node):
         super().__init__('demonstrator', **kwargs)
         declare(self, 'demos_per_scene', 20, ParameterDescriptor(
             description='demonstrations asked for per scene',
-            integer_range=[IntegerRange(from_value=1, to_value=1000, step=1)]))
+            **int_range(1, 1000)))
         declare(self, 'min_distance', 0.25, ParameterDescriptor(
             description='least start-goal distance, a fraction of the grid side',
-            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=0.9,
-                                                     step=0.0)]))
+            **float_range(0.0, 0.9)))
         declare(self, 'min_subscribers', 1, ParameterDescriptor(
             description='ask for paths only while at least this many subscriptions on '
                         'demonstrations are matched (volatile: unheard ones are lost)',
-            integer_range=[IntegerRange(from_value=0, to_value=100, step=1)]))
+            **int_range(0, 100)))
         declare(self, 'max_queued', 2000, ParameterDescriptor(
             description='requests waiting to be sent, at most (beyond: the oldest are '
                         'dropped, counted as queue_dropped)',
-            integer_range=[IntegerRange(from_value=1, to_value=1000000, step=1)]))
+            **int_range(1, 1000000)))
         declare(self, 'max_redraws', 20, ParameterDescriptor(
             description='pairs drawn again per scene when the planner finds no path',
-            integer_range=[IntegerRange(from_value=0, to_value=10000, step=1)]))
+            **int_range(0, 10000)))
         declare(self, 'planner_service', 'expert/get_plan', ParameterDescriptor(
             description='GetPlan service of a planner on true_cost', read_only=True))
         declare(self, 'request_timeout', 10.0, ParameterDescriptor(
             description='seconds before an unanswered request is sent again',
-            floating_point_range=[FloatingPointRange(from_value=0.1, to_value=600.0,
-                                                     step=0.0)]))
+            **float_range(0.1, 600.0)))
         declare(self, 'seed', 0, ParameterDescriptor(
             description='seed of the start/goal draws', read_only=True,
-            integer_range=[IntegerRange(from_value=0, to_value=2 ** 31 - 1, step=1)]))
+            **int_range(0, 2 ** 31 - 1)))
         self.rng = np.random.default_rng(self.get_parameter('seed').value)
         self.counts = {'scenes': 0, 'requested': 0, 'published': 0, 'no_path': 0,
                        'redrawn': 0, 'given_up': 0, 'retries': 0, 'bad_maps': 0,

@@ -48,7 +48,7 @@ from .trainer_client import TrainerClient, TrainerDied
 from .training_protocol import Step
 from ..learning.checkpoint import CheckpointError, load_checkpoint
 from ..learning.costmaps import planning_costs
-from ..learning.online import Trained
+from ..learning.online import Saved, Trained
 from ..learning.trainer import network_from_checkpoint, predict_costs, TrainConfig
 
 # The node's defaults, as in config/deep_learch.yaml: online, scenes keep arriving:
@@ -383,7 +383,7 @@ class LearnerNode(LifecycleNode):
         except TrainerDied as exc:
             self.get_logger().error(f'checkpoint not written: training process died ({exc})')
             return None
-        if not hasattr(answer, 'iteration'):
+        if not isinstance(answer, Saved):
             return None
         self.get_logger().info(f'checkpoint written to {path} (iteration {answer.iteration})')
         return path

@@ -24,7 +24,7 @@ import threading
 from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import OccupancyGrid, Path
 from nav_msgs.srv import GetPlan
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 
@@ -32,7 +32,7 @@ from .conversions import (grid_to_metres, grid_values, GridMessageError, make_pa
                           metres_to_grid, stamp_key, values_to_cost)
 from .diagnostics import make_status, PLANNER_STATUS
 from .lifecycle import autostart, declare_autostart
-from .parameters import declare
+from .parameters import declare, float_range, int_range
 from .qos import EVERY_SCENE, SERVICE_QUEUE
 from .spin import run_node
 from ..planning import plan, PlanningError
@@ -56,15 +56,13 @@ class PlannerNode(LifecycleNode):
         # (the node exits with the reason) and when set later (the old value stays).
         declare(self, 'cost_max', 10.0, ParameterDescriptor(
             description='cost of grid value 99 (the shared linear cost mapping)',
-            floating_point_range=[FloatingPointRange(from_value=1e-6, to_value=1e6,
-                                                     step=0.0)]))
+            **float_range(1e-6, 1e6)))
         declare(self, 'unknown_cost', 5.0, ParameterDescriptor(
             description='cost of an unknown (-1) cell; a negative value makes it lethal',
-            floating_point_range=[FloatingPointRange(from_value=-1.0, to_value=1e6,
-                                                     step=0.0)]))
+            **float_range(-1.0, 1e6)))
         declare(self, 'cache_size', 16, ParameterDescriptor(
             description='how many past cost maps to keep for stamped requests',
-            integer_range=[IntegerRange(from_value=1, to_value=1000, step=1)]))
+            **int_range(1, 1000)))
         declare_autostart(self)
         self._lock = threading.Lock()
         self._maps = OrderedDict()          # map_load_time (ns) -> (msg, cost array)

@@ -61,8 +61,7 @@ class SceneBuffer:
         with self.lock:
             for name, value in limits.items():
                 setattr(self, name, value)
-            while len(self.scenes) > self.max_scenes:
-                self._drop_oldest_scene()
+            self._drop_beyond_max_scenes()
             while self.n_demos > self.max_demos and len(self.scenes) > 1:
                 self._drop_oldest_scene()
             while len(self.pending) > self.max_pending:
@@ -82,8 +81,7 @@ class SceneBuffer:
             self._new_scenes.append(key)
             self.newest = key
             self.counts['scenes'] += 1
-            while len(self.scenes) > self.max_scenes:
-                self._drop_oldest_scene()
+            self._drop_beyond_max_scenes()
             waiting = [p for p in self.pending if p[1] == key]
             self.pending = [p for p in self.pending if p[1] != key]
             for _, _, data in waiting:
@@ -106,6 +104,10 @@ class SceneBuffer:
                 self.pending.pop(0)
                 self.counts['dropped_unknown_scene'] += 1
             self.pending.append((arrival, key, data))
+
+    def _drop_beyond_max_scenes(self):
+        while len(self.scenes) > self.max_scenes:
+            self._drop_oldest_scene()
 
     def _drop_oldest_scene(self):
         oldest = min(self.scenes)

@@ -19,14 +19,12 @@ A request it does not know is answered :class:`Unknown`. The node's side is
 
 from dataclasses import dataclass, field
 
-from ..learning.online import SceneRecord
-
 
 @dataclass
 class Step:
     """Take in what is new, then train one iteration if ``min_scenes`` have demonstrations."""
 
-    scenes: list = field(default_factory=list)    # SceneRecord
+    scenes: list = field(default_factory=list)    # learning.online.SceneRecord
     demos: list = field(default_factory=list)     # (scene key, serialized nav_msgs/Path)
     dropped: list = field(default_factory=list)   # scene keys to forget
     config: dict = None                           # TrainConfig as a dict (None: unchanged)
@@ -63,6 +61,3 @@ class Answer:
 
     result: object              # Trained or Waiting
     counts: dict
-
-
-__all__ = ['Answer', 'Save', 'SceneRecord', 'Step', 'Stop', 'Stopped', 'Unknown']

@@ -11,14 +11,14 @@ of ``deep-learch generate --seed`` with the same type and size. A scene is publi
 
 from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import OccupancyGrid
-from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
+from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rclpy.time import Time
 from std_srvs.srv import Trigger
 
 from .conversions import cost_to_values, make_grid
 from .diagnostics import make_status, WORLD_STATUS
-from .parameters import declare, float_range
+from .parameters import declare, float_range, int_range
 from .qos import EVERY_SCENE
 from .spin import run_node
 from ..worlds import DatasetError, KINDS, load_dataset, make_scene
@@ -37,10 +37,9 @@ class WorldPublisher(Node):
             description='read scenes from this data set .npz instead of drawing them', **ro))
         declare(self, 'size', 32, ParameterDescriptor(
             description='grid side in cells, for drawn scenes',
-            integer_range=[IntegerRange(from_value=8, to_value=1024, step=1)], **ro))
+            **int_range(8, 1024), **ro))
         declare(self, 'seed', 0, ParameterDescriptor(
-            description='scene seed', integer_range=[IntegerRange(
-                from_value=0, to_value=2 ** 31 - 1, step=1)], **ro))
+            description='scene seed', **int_range(0, 2 ** 31 - 1), **ro))
         declare(self, 'resolution', 0.1, ParameterDescriptor(
             description='metres per cell', **float_range(1e-4, 100.0),
             **ro))
