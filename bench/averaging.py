@@ -37,7 +37,7 @@ def main(argv=None):
     parser.add_argument('--out', default=default_out('averaging'))
     args = parser.parse_args(argv)
     config = replace(TrainConfig(), **parse_overrides(args.set), average=args.average)
-    trainer = quality_trainer(args.kind, args.scenes, args.seed, config)
+    trainer = quality_trainer(args.kind, args.scenes, args.seed, config, args.compile)
     margins = margin_maps(trainer.val.data, *YARDSTICK_MARGIN)
     rows = []
     for _ in range(args.iterations):

@@ -2,7 +2,7 @@
 Learning quality: train a configuration on each data set and print the goal table.
 
 Usage: python bench/learning_quality.py [--kinds fully_observable,lidar,moving_object]
-           [--scenes 800] [--iterations 30] [--seeds 0,1,2] [--set key=value ...]
+           [--scenes 800] [--iterations 30] [--seeds 0,1,2] [--set key=value ...] [--compile]
            [--out bench/results/learning_quality.json]
 
 For each data set and seed: a fresh data set of ``--scenes`` scenes (seed s), the
@@ -68,10 +68,12 @@ def quality_data(kind: str, n_scenes: int, seed: int):
     return generate_dataset(kind, n_scenes, seed + 1000)
 
 
-def quality_trainer(kind: str, n_scenes: int, seed: int, config: TrainConfig) -> LearchTrainer:
+def quality_trainer(kind: str, n_scenes: int, seed: int, config: TrainConfig,
+                    compile_projection: bool = False) -> LearchTrainer:
     """Return the trainer of run ``seed``: its data set, network seed and split seed."""
     return LearchTrainer(quality_data(kind, n_scenes, seed),
-                         replace(config, seed=seed, split_seed=seed))
+                         replace(config, seed=seed, split_seed=seed),
+                         compile_projection=compile_projection)
 
 
 def add_run_arguments(parser, scenes: int, iterations: int) -> None:
@@ -82,6 +84,8 @@ def add_run_arguments(parser, scenes: int, iterations: int) -> None:
     parser.add_argument('--seed', type=int, default=0)
     parser.add_argument('--set', nargs='*', default=[], metavar='KEY=VALUE',
                         help='TrainConfig overrides, e.g. inner_steps=500 model=conv_only')
+    parser.add_argument('--compile', action='store_true',
+                        help="torch.compile the projection's steps")
 
 
 def rows_for(trainer, kind) -> dict:
@@ -143,6 +147,8 @@ def main(argv=None):
     parser.add_argument('--other-shapes', type=int, default=40, metavar='N',
                         help='maps of each other shape (corridors, maze, clutter) the fully '
                              'observable network is also scored on (0: none)')
+    parser.add_argument('--compile', action='store_true',
+                        help="torch.compile the projection's steps")
     parser.add_argument('--png', help='also draw 3 held-out scenes of each data set '
                         '(first seed) to PNG_<kind>.png')
     args = parser.parse_args(argv)
@@ -153,7 +159,7 @@ def main(argv=None):
         per_seed = []
         for seed in (int(s) for s in args.seeds.split(',')):
             t0 = time.perf_counter()
-            trainer = quality_trainer(kind, args.scenes, seed, config)
+            trainer = quality_trainer(kind, args.scenes, seed, config, args.compile)
             trainer.run(args.iterations)
             rows = rows_for(trainer, kind)
             if kind == 'fully_observable' and args.other_shapes:

@@ -2,14 +2,16 @@
 The projection's Adam step against a bare PyTorch training step of the same network.
 
 Usage: python bench/projection_step.py [--steps 200] [--repeats 5] [--width 16]
-                                       [--threads 1] [--out bench/results/projection_step.json]
+                                       [--threads 1] [--no-compile]
+                                       [--out bench/results/projection_step.json]
 
 For each network, on 32x32 fully observable scenes with a batch of 32 (the package's
 defaults): the bare step (a fixed batch: forward, masked squared loss, backward, Adam;
 nothing else) and the projection's step (``LearchTrainer.project``: batch drawn,
 indexed and transformed by a random symmetry, proximal and weight-decay terms),
 median seconds a step over ``--repeats`` runs of ``--steps`` steps, in one process
-one after the other, and their ratio.
+one after the other, and their ratio; then the same two with the loss compiled
+(``torch.compile``, the trainer's ``compile=True``), its compile time apart.
 """
 
 import argparse
@@ -23,13 +25,14 @@ sys.path.insert(0, os.path.join(os.path.dirname(__file__), '..'))
 from common import default_out, write_report  # noqa: E402
 
 from deep_learch_ros.learning.networks import NETWORKS  # noqa: E402
-from deep_learch_ros.learning.trainer import LearchTrainer, TrainConfig  # noqa: E402
+from deep_learch_ros.learning.trainer import (  # noqa: E402
+    LearchTrainer, masked_regression_loss, TrainConfig)
 from deep_learch_ros.worlds import DemoParams, generate_dataset  # noqa: E402
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
 
-def bare_step_seconds(trainer, targets, mask, steps: int) -> float:
+def bare_step_seconds(trainer, targets, mask, steps: int, loss_fn) -> float:
     """Seconds a step of plain training on one fixed batch of the projection's size."""
     net = trainer.net
     batch = min(trainer.config.batch_scenes, len(targets))
@@ -40,11 +43,22 @@ def bare_step_seconds(trainer, targets, mask, steps: int) -> float:
     net.train()
     start = time.perf_counter()
     for _ in range(steps):
-        loss = 0.5 * ((net.log_cost(x) - y)[m] ** 2).mean()
+        loss = loss_fn(net, x, y, m)
         optimiser.zero_grad(set_to_none=True)
         loss.backward()
         optimiser.step()
     return (time.perf_counter() - start) / steps
+
+
+def timed_pair(trainer, targets, mask, steps: int, repeats: int, loss_fn) -> tuple:
+    """Return (median bare step, median projection step) seconds, repeats interleaved."""
+    bare, projection = [], []
+    for _ in range(repeats):
+        bare.append(bare_step_seconds(trainer, targets, mask, steps, loss_fn))
+        start = time.perf_counter()
+        trainer.project(targets, mask)
+        projection.append((time.perf_counter() - start) / steps)
+    return statistics.median(bare), statistics.median(projection)
 
 
 def main(argv=None):
@@ -53,6 +67,8 @@ def main(argv=None):
     parser.add_argument('--repeats', type=int, default=5)
     parser.add_argument('--width', type=int, default=16)
     parser.add_argument('--threads', type=int, default=1)
+    parser.add_argument('--no-compile', dest='compile', action='store_false',
+                        help='eager steps only')
     parser.add_argument('--out', default=default_out('projection_step'))
     args = parser.parse_args(argv)
     torch.set_num_threads(args.threads)
@@ -66,19 +82,29 @@ def main(argv=None):
         targets = np.log(costs.clip(0.05, 1e3)) + rng.normal(0, 0.1, costs.shape)
         mask = np.isfinite(targets) & (rng.random(costs.shape) < 0.3)
         targets = np.where(mask, targets, 0.0)
-        bare, projection = [], []
-        for _ in range(args.repeats):
-            bare.append(bare_step_seconds(trainer, targets, mask, args.steps))
-            start = time.perf_counter()
-            trainer.project(targets, mask)
-            projection.append((time.perf_counter() - start) / args.steps)
+        bare, projection = timed_pair(trainer, targets, mask, args.steps, args.repeats,
+                                      masked_regression_loss)
         row = {'network': name, 'width': args.width, 'threads': args.threads,
-               'bare_step_ms': statistics.median(bare) * 1e3,
-               'projection_step_ms': statistics.median(projection) * 1e3}
+               'bare_step_ms': bare * 1e3, 'projection_step_ms': projection * 1e3}
         row['ratio'] = row['projection_step_ms'] / row['bare_step_ms']
+        line = (f'{name:>20}: bare {row["bare_step_ms"]:.2f} ms, projection '
+                f'{row["projection_step_ms"]:.2f} ms a step, ratio {row["ratio"]:.2f}')
+        if args.compile:
+            trainer.compile_projection = True
+            start = time.perf_counter()     # the first call compiles forward and backward
+            compiled = trainer._regression_loss()
+            bare_step_seconds(trainer, targets, mask, 2, compiled)
+            row['compile_seconds'] = time.perf_counter() - start
+            bare, projection = timed_pair(trainer, targets, mask, args.steps, args.repeats,
+                                          compiled)
+            row.update(compiled_bare_step_ms=bare * 1e3, compiled_projection_step_ms=projection
+                       * 1e3, compiled_ratio=projection / bare,
+                       speedup=row['projection_step_ms'] / (projection * 1e3))
+            line += (f'; compiled ({row["compile_seconds"]:.0f} s to compile): bare '
+                     f'{bare * 1e3:.2f} ms, projection {projection * 1e3:.2f} ms, ratio '
+                     f'{row["compiled_ratio"]:.2f}, {row["speedup"]:.2f}x eager projection')
         rows.append(row)
-        print(f'{name:>20}: bare {row["bare_step_ms"]:.2f} ms, projection '
-              f'{row["projection_step_ms"]:.2f} ms a step, ratio {row["ratio"]:.2f}', flush=True)
+        print(line, flush=True)
     write_report(args.out, {'rows': rows, 'steps': args.steps, 'repeats': args.repeats})
 
 

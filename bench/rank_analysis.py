@@ -60,7 +60,7 @@ def main(argv=None):
     add_run_arguments(parser, scenes=400, iterations=15)
     args = parser.parse_args(argv)
     config = replace(TrainConfig(), **parse_overrides(args.set))
-    trainer = quality_trainer(args.kind, args.scenes, args.seed, config)
+    trainer = quality_trainer(args.kind, args.scenes, args.seed, config, args.compile)
     trainer.run(args.iterations)
     parts = rank_parts(trainer.costs(trainer.val.inputs), trainer.val.data)
     for key, value in parts.items():

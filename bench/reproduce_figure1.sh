@@ -11,6 +11,7 @@
 #             set, split and initialisation; runs go to OUT/<dataset>/<settings>/seed<S>
 #   KS        inner steps, comma-separated (default 100,500,1000,2000,4000)
 #   WIDTH     channels per layer (default: the settings' own)
+#   COMPILE   1 (default): `--compile` (torch.compile the projection, 1.5x on CPU); 0: eager
 #   TRAIN_ARGS  extra `deep-learch train` flags
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -23,6 +24,7 @@ KS=${KS:-100,500,1000,2000,4000}
 EXTRA=()
 if [ "$SETTINGS" = paper ]; then EXTRA+=(--paper-settings); fi
 if [ -n "${WIDTH:-}" ]; then EXTRA+=(--width "$WIDTH"); fi
+if [ "${COMPILE:-1}" = 1 ]; then EXTRA+=(--compile); fi
 for SEED in $SEEDS; do
   DIR="$OUT/$DATASET/$SETTINGS/seed$SEED"
   mkdir -p "$DIR"

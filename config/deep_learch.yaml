@@ -85,3 +85,4 @@
                                    # start; learner.journal beside it keeps all input
     device: cpu                    # of the training process
     train_threads: 0               # torch threads of the training process (0: default)
+    compile_projection: false      # torch.compile the projection (1.5x a step on CPU)

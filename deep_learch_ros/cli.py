@@ -194,7 +194,7 @@ def cmd_train(args) -> int:
     try:
         runs = run_experiment(dataset, config, inner_steps, args.iterations, args.out,
                               resume=args.resume, baseline=args.baseline == 'single_step',
-                              device=device, progress=progress)
+                              device=device, progress=progress, compile_projection=args.compile)
     except (CheckpointError, GridSizeError, FileExistsError, ValueError) as exc:
         raise CommandError(str(exc))
     finally:
@@ -334,6 +334,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--resume', action='store_true', help='continue runs from checkpoints')
     p.add_argument('--baseline', choices=['single_step'], help='also train the K=1 baseline')
     p.add_argument('--device', default='auto', help='auto (CUDA when present), cpu or cuda')
+    p.add_argument('--compile', action='store_true',
+                   help="torch.compile the projection's steps (1.5x faster on CPU; a C++ "
+                   'compiler and about 10 to 30 s a run to compile)')
     add_training_flags(p)
     p.set_defaults(func=cmd_train)
 

@@ -4,6 +4,7 @@ from dataclasses import replace
 import json
 import os
 import pickle
+import shutil
 import subprocess
 
 from deep_learch_ros.install_paths import program
@@ -13,9 +14,10 @@ from deep_learch_ros.learning.costmaps import reference_costs
 from deep_learch_ros.learning.functional_gradient import (margin_map, margin_maps,
                                                           regression_targets)
 from deep_learch_ros.learning.metrics import evaluate, path_distances, rank_correlation
-from deep_learch_ros.learning.networks import build_network, GridSizeError, NETWORKS
-from deep_learch_ros.learning.trainer import (LearchTrainer, network_from_checkpoint,
-                                              TrainConfig)
+from deep_learch_ros.learning.networks import (build_network, GridSizeError, NETWORKS,
+                                               replicate_pad)
+from deep_learch_ros.learning.trainer import (add_penalty_gradients, LearchTrainer,
+                                              network_from_checkpoint, TrainConfig)
 from deep_learch_ros.worlds import DemoParams, generate_dataset, save_dataset
 from deep_learch_ros.worlds.generate import params_with
 import numpy as np
@@ -112,6 +114,62 @@ def test_projection_lowers_the_masked_loss_and_the_proximal_term_holds_weights()
         moved[proximal] = sum(float(((p.detach() - b) ** 2).sum())
                               for p, b in zip(trainer.net.parameters(), before))
     assert moved[1e4] < 0.05 * moved[0.0]
+
+
+def test_penalty_gradients_are_the_gradients_of_the_penalty_terms():
+    torch.manual_seed(0)
+    params = [torch.randn(5, 3, requires_grad=True), torch.randn(7, requires_grad=True)]
+    anchor = [torch.randn(5, 3), torch.randn(7)]
+    lam1, lam2 = 0.3, 0.07
+    penalty = sum(0.5 * lam1 * ((p - a) ** 2).sum() + 0.5 * lam2 * (p ** 2).sum()
+                  for p, a in zip(params, anchor))
+    expected = torch.autograd.grad(penalty, params)
+    for p in params:
+        p.grad = torch.ones_like(p)          # the data term's gradient, added to
+    add_penalty_gradients(params, anchor, lam1, lam2)
+    for p, e in zip(params, expected):
+        assert torch.allclose(p.grad, e + 1.0, atol=1e-6)
+
+
+def test_replicate_pad_is_torch_replicate_padding():
+    x = torch.randn(2, 3, 5, 7)
+    for pad in (1, 2, 4, 8):
+        expected = torch.nn.functional.pad(x, (pad,) * 4, mode='replicate')
+        assert torch.equal(replicate_pad(x, pad), expected)
+
+
+@pytest.mark.skipif(shutil.which('g++') is None and shutil.which('c++') is None,
+                    reason='torch.compile on CPU needs a C++ compiler')
+def test_a_compiled_projection_follows_the_eager_one():
+    # dilated: the replicate padding of 1, 2, 4 and 8 cells, built by concatenation
+    # when compiled (replicate_pad), by PyTorch's own padding when eager.
+    data = small_dataset(n=12, demos=4)
+    config = TrainConfig(model='conv_only', width=4, inner_steps=8, dilated=True,
+                         batch_scenes=4, seed=2)
+    eager = LearchTrainer(data, config)
+    compiled = LearchTrainer(data, config, compile_projection=True)
+    costs = eager.costs(eager.train.inputs)
+    rng = np.random.default_rng(1)
+    mask = rng.uniform(size=costs.shape) < 0.3
+    targets = (np.log(costs) + rng.normal(0, 0.5, costs.shape)).astype(np.float32)
+    # One step's loss, gradients and BatchNorm statistics from the same weights.
+    x, y, m = eager.train.inputs[:4], torch.from_numpy(targets[:4]), torch.from_numpy(mask[:4])
+    results = []
+    for trainer in (eager, compiled):
+        trainer.net.train()
+        loss = trainer._regression_loss()(trainer.net, x, y, m)
+        loss.backward()
+        results.append((float(loss), [p.grad.clone() for p in trainer.net.parameters()],
+                        [b.clone() for b in trainer.net.buffers()]))
+        trainer.net.zero_grad(set_to_none=True)
+    assert results[0][0] == pytest.approx(results[1][0], rel=1e-5)
+    for i in (1, 2):        # all gradients together (a bias before BatchNorm has ~0), buffers
+        a, b = (torch.cat([t.double().flatten() for t in r[i]]) for r in results)
+        assert float((a - b).norm() / a.norm()) < 1e-4
+    # The whole projection: the same batches, the loss it ends with (Adam's
+    # normalised steps let single weights differ by about a step, 1e-3).
+    losses = [t.project(targets, mask) for t in (eager, compiled)]
+    assert losses[0] == pytest.approx(losses[1], rel=1e-2)
 
 
 def test_learning_reaches_a_rank_and_ratio_that_a_constant_cost_does_not():

@@ -46,19 +46,22 @@ def write_metrics(out_dir: str, runs: dict) -> str:
 
 def run_experiment(dataset, base: TrainConfig, inner_steps, iterations: int, out_dir: str,
                    resume: bool = False, baseline: bool = False, device: str = 'cpu',
-                   progress=None) -> dict:
+                   progress=None, compile_projection: bool = False) -> dict:
     """
     Train one run per K in ``inner_steps`` (and the K = 1 baseline); return the runs.
 
     Returns ``{name: (config, history)}``. ``progress(name, row)`` is called
-    after every iteration.
+    after every iteration. ``compile_projection``: the projections' loss through
+    ``torch.compile`` (not for the K = 1 baseline, whose run is shorter than a
+    compile).
     """
     plans = [(replace(base, inner_steps=k), run_name(k, False)) for k in inner_steps]
     if baseline:
         plans.append((replace(base, inner_steps=1), run_name(1, True)))
     runs = {}
     for config, name in plans:
-        trainer = LearchTrainer(dataset, config, device)
+        trainer = LearchTrainer(dataset, config, device,
+                                compile_projection=compile_projection and config.inner_steps > 1)
         path = checkpoint_path(out_dir, name)
         if resume and os.path.exists(path):
             trainer.load_state(load_checkpoint(path))

@@ -20,7 +20,10 @@ layer's output ``z`` becomes ``softplus(z) + floor``, a cost never below
 
 Convolutions pad with ``padding='replicate'`` (the default): with zeros, the
 hidden layers see a border unlike any free space and the learned map carries
-a frame along the map's edge; ``'zeros'`` is PyTorch's default.
+a frame along the map's edge; ``'zeros'`` is PyTorch's default. Under
+``torch.compile`` the replicated border is built by concatenating edge rows
+and columns (:func:`replicate_pad`): Inductor's lowering of PyTorch's own
+replication-pad backward fails on these graphs (torch 2.13, CPU).
 
 An upsampling stage is ``upsample='resize'`` (the default): bilinear 2x
 resize, then a 3x3 convolution; or ``'deconv'``, the paper's stride-2
@@ -43,6 +46,26 @@ class GridSizeError(ValueError):
     """A network cannot take a grid of this size."""
 
 
+def replicate_pad(x: torch.Tensor, pad: int) -> torch.Tensor:
+    """Return x [..., H, W] padded by ``pad`` cells on every side with its edge values."""
+    for _ in range(pad):
+        x = torch.cat([x[..., :1, :], x, x[..., -1:, :]], dim=-2)
+        x = torch.cat([x[..., :1], x, x[..., -1:]], dim=-1)
+    return x
+
+
+class Conv2d(nn.Conv2d):
+    """``nn.Conv2d`` whose replicate padding, when compiled, is :func:`replicate_pad`."""
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        pad = self.padding
+        if (self.padding_mode != 'replicate' or not torch.compiler.is_compiling()
+                or pad[0] != pad[1] or not pad[0]):
+            return super().forward(x)
+        return F.conv2d(replicate_pad(x, pad[0]), self.weight, self.bias, self.stride, 0,
+                        self.dilation, self.groups)
+
+
 def _block(layer: nn.Module, channels: int) -> nn.Sequential:
     return nn.Sequential(layer, nn.BatchNorm2d(channels), nn.PReLU(channels))
 
@@ -51,7 +74,7 @@ def _upsampling(c_in: int, c_out: int, upsample: str) -> nn.Module:
     """Return a 2x upsampling layer: resize-then-convolve, or a transposed convolution."""
     if upsample == 'resize':
         return nn.Sequential(nn.Upsample(scale_factor=2, mode='bilinear', align_corners=False),
-                             nn.Conv2d(c_in, c_out, 3, padding=1))
+                             Conv2d(c_in, c_out, 3, padding=1))
     if upsample == 'deconv':
         return nn.ConvTranspose2d(c_in, c_out, 4, stride=2, padding=1)
     raise ValueError(f'upsample must be one of {", ".join(UPSAMPLING)}, got {upsample!r}')
@@ -101,11 +124,11 @@ class ConvOnly(CostNetwork):
                  head: str = 'softplus', dilated: bool = False):
         super().__init__(floor, head)
         dil = DILATIONS if dilated else (1,) * 6
-        layers = [_block(nn.Conv2d(in_channels, width, 3, padding=dil[0], dilation=dil[0]),
+        layers = [_block(Conv2d(in_channels, width, 3, padding=dil[0], dilation=dil[0]),
                          width)]
-        layers += [_block(nn.Conv2d(width, width, 3, padding=d, dilation=d), width)
+        layers += [_block(Conv2d(width, width, 3, padding=d, dilation=d), width)
                    for d in dil[1:5]]
-        layers += [nn.Conv2d(width, 1, 3, padding=dil[5], dilation=dil[5])]
+        layers += [Conv2d(width, 1, 3, padding=dil[5], dilation=dil[5])]
         self.net = nn.Sequential(*layers)
 
     def body(self, x):
@@ -120,10 +143,10 @@ class ConvDeconv(CostNetwork):
         super().__init__(floor, head)
         down, c_in = [], in_channels
         for _ in range(4):
-            down += [_block(nn.Conv2d(c_in, width, 3, padding=1), width), nn.MaxPool2d(2)]
+            down += [_block(Conv2d(c_in, width, 3, padding=1), width), nn.MaxPool2d(2)]
             c_in = width
         self.down = nn.Sequential(*down)
-        self.bottleneck = _block(nn.Conv2d(width, width, 1), width)
+        self.bottleneck = _block(Conv2d(width, width, 1), width)
         up = [_block(_upsampling(width, width, upsample), width) for _ in range(3)]
         up += [_upsampling(width, 1, upsample)]
         self.up = nn.Sequential(*up)
@@ -148,9 +171,9 @@ class ConvDeconvLinear(CostNetwork):
                                 f'stride-2 convolutions), got {size}')
         self.size = size
         self.down = nn.Sequential(
-            _block(nn.Conv2d(in_channels, width, 3, stride=2, padding=1), width),
-            _block(nn.Conv2d(width, width, 3, stride=2, padding=1), width),
-            _block(nn.Conv2d(width, width, 3, stride=2, padding=1), width))
+            _block(Conv2d(in_channels, width, 3, stride=2, padding=1), width),
+            _block(Conv2d(width, width, 3, stride=2, padding=1), width),
+            _block(Conv2d(width, width, 3, stride=2, padding=1), width))
         self.bottom = size // 8
         features = width * self.bottom ** 2
         self.linear = nn.Sequential(

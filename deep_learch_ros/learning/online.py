@@ -132,6 +132,7 @@ class OnlineLearch:
     config: TrainConfig
     device: str = 'cpu'
     checkpoint: str = ''
+    compile_projection: bool = False       # torch.compile the projection (LearchTrainer's compile)
     scenes: dict = field(default_factory=dict)      # key -> SceneRecord
     demos: dict = field(default_factory=dict)       # key -> list of [n, 2] polylines
     trainer: LearchTrainer = None
@@ -183,7 +184,8 @@ class OnlineLearch:
 
     def _new_trainer(self, data, split) -> str:
         """Make the trainer, resuming from the checkpoint file if it fits; returns a note."""
-        trainer = LearchTrainer(data, self.config, self.device, split=split)
+        trainer = LearchTrainer(data, self.config, self.device, split=split,
+                                compile_projection=self.compile_projection)
         note = ''
         if self.checkpoint and os.path.exists(self.checkpoint):
             try:

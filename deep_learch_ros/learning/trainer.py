@@ -225,9 +225,14 @@ class _Split:
 class LearchTrainer:
     """Deep-LEARCH on one data set: :meth:`run` or :meth:`step`; checkpoints via :meth:`state`."""
 
-    def __init__(self, dataset, config: TrainConfig, device: str = 'cpu', split=None):
+    def __init__(self, dataset, config: TrainConfig, device: str = 'cpu', split=None,
+                 compile_projection: bool = False):
         self.config = config
         self.device = resolve_device(device)
+        # torch.compile the projection's loss (forward and backward): 1.7x a step on
+        # CPU for conv_only (bench/projection_step.py), tens of seconds to compile
+        self.compile_projection = bool(compile_projection)
+        self._compiled = {}
         self._margin_cache = {}
         size = dataset.occupancy.shape[1]
         if dataset.occupancy.shape[2] != size:
@@ -327,6 +332,7 @@ class LearchTrainer:
         keep = torch.from_numpy(mask).to(self.device)
         n = len(target)
         batch = min(cfg.batch_scenes, n)
+        regression = self._regression_loss()
         self.net.train()
         loss_value = float('nan')
         for _ in range(cfg.inner_steps):
@@ -338,20 +344,24 @@ class LearchTrainer:
             y = target[idx]
             if cfg.augment and x.shape[-1] == x.shape[-2]:
                 k = int(self.rng.integers(N_SYMMETRIES))
-                x, y, m = (grid_symmetry(v, k) for v in (x, y, m))
-            pred = self.net.log_cost(x) if cfg.exponentiated else self.net(x)
-            loss = 0.5 * ((pred - y)[m] ** 2).mean()
-            total = loss
-            if cfg.proximal:
-                total = total + 0.5 * cfg.proximal * sum(((p - a) ** 2).sum()
-                                                         for p, a in zip(params, anchor))
-            if cfg.weight_decay:
-                total = total + 0.5 * cfg.weight_decay * sum((p ** 2).sum() for p in params)
+                # contiguous: one memory layout for every symmetry (one compiled graph)
+                x, y, m = (grid_symmetry(v, k).contiguous() for v in (x, y, m))
+            loss = regression(self.net, x, y, m)
             optimiser.zero_grad(set_to_none=True)
-            total.backward()
+            loss.backward()
+            add_penalty_gradients(params, anchor, cfg.proximal, cfg.weight_decay)
             optimiser.step()
             loss_value = float(loss.detach())
         return loss_value
+
+    def _regression_loss(self):
+        """Return the masked regression loss function, compiled if the trainer compiles."""
+        loss = masked_regression_loss if self.config.exponentiated else masked_cost_loss
+        if not self.compile_projection:
+            return loss
+        if loss not in self._compiled:
+            self._compiled[loss] = torch.compile(loss, dynamic=False)
+        return self._compiled[loss]
 
     def masked_loss(self, targets: np.ndarray, mask: np.ndarray) -> float:
         """
@@ -480,6 +490,47 @@ class LearchTrainer:
             raise CheckpointError(f'the checkpoint has a bad generator state ({exc})')
         self.iteration = int(state['iteration'])
         self.history = [dict(row) for row in state['history']]
+
+
+def masked_regression_loss(net, x: torch.Tensor, y: torch.Tensor,
+                           m: torch.Tensor) -> torch.Tensor:
+    """
+    Return ``1/2 mean over m of (log c - y)^2`` for inputs x [B, C, H, W].
+
+    y [B, H, W] are log-cost targets, m [B, H, W] the cells that have one. The
+    mean is a masked sum over a fixed-size tensor (not ``[m]`` indexing, whose
+    size changes batch to batch), so a compiled graph is reused.
+    """
+    err = torch.where(m, net.log_cost(x) - y, 0.0)
+    return 0.5 * (err ** 2).sum() / m.sum()
+
+
+def masked_cost_loss(net, x: torch.Tensor, y: torch.Tensor, m: torch.Tensor) -> torch.Tensor:
+    """Return :func:`masked_regression_loss` with costs in place of log-costs."""
+    err = torch.where(m, net(x) - y, 0.0)
+    return 0.5 * (err ** 2).sum() / m.sum()
+
+
+def add_penalty_gradients(params: list, anchor: list, proximal: float,
+                          weight_decay: float) -> None:
+    """
+    Add the gradients of ``proximal/2 |w - w_t|^2 + weight_decay/2 |w|^2`` to ``params``.
+
+    ``proximal (w - w_t) + weight_decay w``, one fused update over all tensors
+    (the same step as putting the two terms in the loss, without the autograd
+    graph of a sum over every parameter tensor).
+    """
+    used = [(p, a) for p, a in zip(params, anchor) if p.grad is not None]
+    if not used:
+        return
+    grads = [p.grad for p, _ in used]
+    weights = [p for p, _ in used]
+    with torch.no_grad():
+        if proximal:
+            torch._foreach_add_(grads, torch._foreach_sub(weights, [a for _, a in used]),
+                                alpha=proximal)
+        if weight_decay:
+            torch._foreach_add_(grads, weights, alpha=weight_decay)
 
 
 def network_for(config: TrainConfig, size: int):

@@ -112,7 +112,8 @@ class LearnerNode(LifecycleNode):
         self._worker = None
         self._size = None
         self._trainer = TrainerClient(self.get_parameter('device').value, self.checkpoint,
-                                      self.get_parameter('train_threads').value)
+                                      self.get_parameter('train_threads').value,
+                                      self.get_parameter('compile_projection').value)
         self._active = False
         self._entities = []             # what configure made and cleanup destroys
         self.buffer = self._new_buffer()    # empty until configured (diagnostics read it)
@@ -154,6 +155,10 @@ class LearnerNode(LifecycleNode):
         declare(self, 'train_threads', 0, ParameterDescriptor(
             description='torch threads of the training process (0: torch default)',
             **int_range(0, 1024), **ro))
+        declare(self, 'compile_projection', False, ParameterDescriptor(
+            description="torch.compile the projection's steps in the training process "
+                        '(1.5x a step on CPU; needs a C++ compiler, 10 to 30 s to compile)',
+            **ro))
 
     def _check_parameters(self, params) -> SetParametersResult:
         """Refuse a set of Deep-LEARCH settings that TrainConfig refuses (the old ones stay)."""

@@ -23,8 +23,9 @@ class TrainerDied(RuntimeError):
 class TrainerClient:
     """One training process: start it, ask it, end it."""
 
-    def __init__(self, device: str, checkpoint: str, threads: int):
-        self._args = (device, checkpoint, threads)
+    def __init__(self, device: str, checkpoint: str, threads: int,
+                 compile_projection: bool = False):
+        self._args = (device, checkpoint, threads, compile_projection)
         self._lock = threading.Lock()       # one request at a time
         self._process = self._conn = None
 

@@ -61,7 +61,8 @@ def exit_with_parent(poll_s: float = 0.5) -> threading.Thread:
     return thread
 
 
-def trainer_main(conn, config_dict: dict, device: str, checkpoint: str, threads: int) -> None:
+def trainer_main(conn, config_dict: dict, device: str, checkpoint: str, threads: int,
+                 compile_projection: bool = False) -> None:
     """Serve the protocol of :mod:`.training_protocol` on ``conn`` until Stop or EOF."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
@@ -71,7 +72,8 @@ def trainer_main(conn, config_dict: dict, device: str, checkpoint: str, threads:
     from ..learning.trainer import TrainConfig
     if threads > 0:
         torch.set_num_threads(threads)
-    learning = OnlineLearch(TrainConfig.from_dict(config_dict), device, checkpoint)
+    learning = OnlineLearch(TrainConfig.from_dict(config_dict), device, checkpoint,
+                            compile_projection=compile_projection)
     while True:
         try:
             request = conn.recv()
