@@ -86,3 +86,4 @@
     device: cpu                    # of the training process
     train_threads: 0               # torch threads of the training process (0: default)
     compile_projection: false      # torch.compile the projection (1.5x a step on CPU)
+    ray_address: ""                # plan on a Ray cluster: auto, local or HOST:PORT

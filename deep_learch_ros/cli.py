@@ -72,6 +72,7 @@ def cmd_generate(args) -> int:
         raise CommandError(f'--size must lie in [8, 1024], got {args.size}')
     if not 0 <= args.min_distance < 1:
         raise CommandError('--min-distance is a fraction of the grid size, in [0, 1)')
+    planner = _planner(args.ray)
     bars = {'scenes': tqdm(total=args.scenes, desc='scenes', unit='scene', leave=False),
             'plans': tqdm(total=args.scenes * args.demos, desc='demonstrations', unit='plan',
                           leave=False)}
@@ -79,7 +80,7 @@ def cmd_generate(args) -> int:
         dataset = generate_dataset(
             args.dataset, args.scenes, args.seed, params_with(args.size),
             DemoParams(per_scene=args.demos, min_distance=args.min_distance),
-            progress=lambda stage, n: bars[stage].update(n))
+            progress=lambda stage, n: bars[stage].update(n), planner=planner)
     finally:
         for bar in bars.values():
             bar.close()
@@ -90,6 +91,25 @@ def cmd_generate(args) -> int:
           f'({p["redrawn_pairs"]} pairs redrawn for want of a path, '
           f'{p["missing_demos"]} missing)')
     return 0
+
+
+def _planner(address):
+    """Return the planner of ``--ray ADDRESS``: a RayPlanner, or None (plan here)."""
+    if not address:
+        return None
+    from .planning.ray_planner import RayPlanner
+    try:
+        return RayPlanner(address)
+    except (ConnectionError, ValueError, RuntimeError) as exc:
+        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise CommandError(f'--ray {address}: {reason}')
+
+
+def _add_ray_flag(parser) -> None:
+    parser.add_argument('--ray', metavar='ADDRESS',
+                        help="plan on a Ray cluster: 'auto' (the cluster on this machine, or "
+                        "a local one), 'local' or HOST:PORT (default: this machine's cores, "
+                        'no Ray)')
 
 
 def _load_dataset(path):
@@ -194,7 +214,8 @@ def cmd_train(args) -> int:
     try:
         runs = run_experiment(dataset, config, inner_steps, args.iterations, args.out,
                               resume=args.resume, baseline=args.baseline == 'single_step',
-                              device=device, progress=progress, compile_projection=args.compile)
+                              device=device, progress=progress, compile_projection=args.compile,
+                              planner=_planner(args.ray))
     except (CheckpointError, GridSizeError, FileExistsError, ValueError) as exc:
         raise CommandError(str(exc))
     finally:
@@ -319,6 +340,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help='least start-goal distance, a fraction of the grid size')
     p.add_argument('--seed', type=int, default=0)
     p.add_argument('--out', required=True, help='the .npz file to write')
+    _add_ray_flag(p)
     p.set_defaults(func=cmd_generate)
 
     p = sub.add_parser('show', help='draw one scene of a data set file')
@@ -337,6 +359,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--compile', action='store_true',
                    help="torch.compile the projection's steps (1.5x faster on CPU; a C++ "
                    'compiler and about 10 to 30 s a run to compile)')
+    _add_ray_flag(p)
     add_training_flags(p)
     p.set_defaults(func=cmd_train)
 

@@ -13,6 +13,7 @@ import os
 
 from .checkpoint import load_checkpoint, save_checkpoint
 from .trainer import LearchTrainer, TrainConfig
+from ..planning import plan_many
 
 COLUMNS = ('run', 'inner_steps', 'iteration', 'planner_calls', 'wall_seconds', 'plan_seconds',
            'target_seconds', 'projection_seconds', 'eval_seconds', 'train_loss',
@@ -46,14 +47,14 @@ def write_metrics(out_dir: str, runs: dict) -> str:
 
 def run_experiment(dataset, base: TrainConfig, inner_steps, iterations: int, out_dir: str,
                    resume: bool = False, baseline: bool = False, device: str = 'cpu',
-                   progress=None, compile_projection: bool = False) -> dict:
+                   progress=None, compile_projection: bool = False, planner=None) -> dict:
     """
     Train one run per K in ``inner_steps`` (and the K = 1 baseline); return the runs.
 
     Returns ``{name: (config, history)}``. ``progress(name, row)`` is called
     after every iteration. ``compile_projection``: the projections' loss through
     ``torch.compile`` (not for the K = 1 baseline, whose run is shorter than a
-    compile).
+    compile). ``planner``: what plans (default :func:`plan_many`; a RayPlanner).
     """
     plans = [(replace(base, inner_steps=k), run_name(k, False)) for k in inner_steps]
     if baseline:
@@ -61,7 +62,8 @@ def run_experiment(dataset, base: TrainConfig, inner_steps, iterations: int, out
     runs = {}
     for config, name in plans:
         trainer = LearchTrainer(dataset, config, device,
-                                compile_projection=compile_projection and config.inner_steps > 1)
+                                compile_projection=compile_projection and config.inner_steps > 1,
+                                planner=planner or plan_many)
         path = checkpoint_path(out_dir, name)
         if resume and os.path.exists(path):
             trainer.load_state(load_checkpoint(path))

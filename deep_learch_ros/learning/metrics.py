@@ -56,18 +56,20 @@ def demo_lengths(points: np.ndarray, offsets: np.ndarray) -> np.ndarray:
     return cum[offsets[1:] - 1] - cum[offsets[:-1]]
 
 
-def learch_losses(costs, margins, dataset, floor):
+def learch_losses(costs, margins, dataset, floor, planner=plan_many):
     """
     Return per-demonstration LEARCH losses (eq. 1) and the planning batch.
 
     ``loss_d = C(demo_d) - min_xi (C(xi) - L_d(xi))`` on the costs [N, H, W]
     of ``dataset``'s scenes (as planned on: lethal cells ``inf``), the min
-    found by Field D* on the loss-augmented cost ``max(c - l_d, floor)``.
+    found by Field D* on the loss-augmented cost ``max(c - l_d, floor)``
+    (``planner``: :func:`plan_many` or one with its signature, e.g. a
+    :class:`~deep_learch_ros.planning.ray_planner.RayPlanner`).
     """
     aug = augmented_costs(costs, margins, dataset.demo_scene, floor)
     starts = dataset.demo_points[dataset.demo_offsets[:-1]]
     goals = dataset.demo_points[dataset.demo_offsets[1:] - 1]
-    batch = plan_many(aug, starts, goals)
+    batch = planner(aug, starts, goals)
     demo_cost = path_costs(costs, dataset.demo_points, dataset.demo_offsets, dataset.demo_scene)
     return demo_cost - batch.costs, batch
 
@@ -92,7 +94,7 @@ def scale_to_truth(costs: np.ndarray, dataset) -> np.ndarray:
 
 
 def evaluate(costs: np.ndarray, margins: np.ndarray, dataset, floor: float,
-             lethal_occupied: bool = True) -> dict:
+             lethal_occupied: bool = True, planner=plan_many) -> dict:
     """
     Return held-out metrics of learned costs [N, H, W] on ``dataset`` (its scenes).
 
@@ -114,16 +116,17 @@ def evaluate(costs: np.ndarray, margins: np.ndarray, dataset, floor: float,
                 'success_rate': nan, 'mean_distance': nan, 'hausdorff': nan,
                 'rank_correlation': nan, 'planner_calls': 0}
     plannable = planning_costs(costs, dataset.occupancy, lethal_occupied)
-    losses, _ = learch_losses(plannable, margins, dataset, floor)
+    losses, _ = learch_losses(plannable, margins, dataset, floor, planner)
     lengths = demo_lengths(dataset.demo_points, dataset.demo_offsets)
     if not dataset.has_true_cost:
         return {'val_loss': float(np.mean(losses / lengths)), 'val_loss_scaled': nan,
                 'cost_ratio': nan, 'success_rate': nan, 'mean_distance': nan,
                 'hausdorff': nan, 'rank_correlation': nan, 'planner_calls': dataset.n_demos}
-    scaled, _ = learch_losses(scale_to_truth(plannable, dataset), margins, dataset, floor)
+    scaled, _ = learch_losses(scale_to_truth(plannable, dataset), margins, dataset, floor,
+                              planner)
     starts = dataset.demo_points[dataset.demo_offsets[:-1]]
     goals = dataset.demo_points[dataset.demo_offsets[1:] - 1]
-    plans = plan_many(plannable, starts, goals, map_index=dataset.demo_scene)
+    plans = planner(plannable, starts, goals, map_index=dataset.demo_scene)
     true = path_costs(dataset.true_cost, plans.points, plans.offsets, dataset.demo_scene)
     ratios, means, hausdorffs, successes = [], [], [], []
     for d in range(dataset.n_demos):

@@ -21,7 +21,7 @@ import numpy as np
 
 from .checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from .trainer import LearchTrainer, TrainConfig
-from ..planning import path_cost
+from ..planning import path_cost, plan_many
 from ..worlds.dataset import stream_dataset
 from ..worlds.occupancy import OCCUPIED
 
@@ -132,7 +132,8 @@ class OnlineLearch:
     config: TrainConfig
     device: str = 'cpu'
     checkpoint: str = ''
-    compile_projection: bool = False       # torch.compile the projection (LearchTrainer's compile)
+    compile_projection: bool = False    # torch.compile the projection (see LearchTrainer)
+    ray_address: str = ''       # plan on this Ray cluster (see ray_planner.connect); '': here
     scenes: dict = field(default_factory=dict)      # key -> SceneRecord
     demos: dict = field(default_factory=dict)       # key -> list of [n, 2] polylines
     trainer: LearchTrainer = None
@@ -182,10 +183,19 @@ class OnlineLearch:
         return stream_dataset(np.stack([self.scenes[k].values for k in keys]),
                               [self.demos[k] for k in keys], keys), keys
 
+    @cached_property
+    def planner(self):
+        """Return what plans: plan_many, or a RayPlanner on ``ray_address`` (made once)."""
+        if not self.ray_address:
+            return plan_many
+        from ..planning.ray_planner import RayPlanner
+        return RayPlanner(self.ray_address)
+
     def _new_trainer(self, data, split) -> str:
         """Make the trainer, resuming from the checkpoint file if it fits; returns a note."""
         trainer = LearchTrainer(data, self.config, self.device, split=split,
-                                compile_projection=self.compile_projection)
+                                compile_projection=self.compile_projection,
+                                planner=self.planner)
         note = ''
         if self.checkpoint and os.path.exists(self.checkpoint):
             try:

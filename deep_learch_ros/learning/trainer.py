@@ -226,9 +226,11 @@ class LearchTrainer:
     """Deep-LEARCH on one data set: :meth:`run` or :meth:`step`; checkpoints via :meth:`state`."""
 
     def __init__(self, dataset, config: TrainConfig, device: str = 'cpu', split=None,
-                 compile_projection: bool = False):
+                 compile_projection: bool = False, planner=plan_many):
         self.config = config
         self.device = resolve_device(device)
+        # plan_many, or one of its signature (a RayPlanner): every plan of the run
+        self.planner = planner
         # torch.compile the projection's loss (forward and backward): 1.7x a step on
         # CPU for conv_only (bench/projection_step.py), tens of seconds to compile
         self.compile_projection = bool(compile_projection)
@@ -377,7 +379,8 @@ class LearchTrainer:
     def _record(self, extra: dict) -> dict:
         t0 = time.perf_counter()
         metrics = evaluate(self.costs(self.val.inputs), self.val.margins, self.val.data,
-                           self.config.augmented_floor, self.config.lethal_occupied)
+                           self.config.augmented_floor, self.config.lethal_occupied,
+                           self.planner)
         previous = self.history[-1] if self.history else {}
         row = {'iteration': self.iteration,
                'planner_calls': previous.get('planner_calls', 0) + extra.pop('plans', 0),
@@ -402,7 +405,7 @@ class LearchTrainer:
         costs = planning_costs(predict_costs(self.net, self.train.inputs), data.occupancy,
                                cfg.lethal_occupied)
         aug = augmented_costs(costs, self.train.margins, data.demo_scene, cfg.augmented_floor)
-        return costs, plan_many(aug, self.train.starts, self.train.goals)
+        return costs, self.planner(aug, self.train.starts, self.train.goals)
 
     def step(self) -> dict:
         """Run one LEARCH iteration, then evaluate on the validation scenes; return the row."""

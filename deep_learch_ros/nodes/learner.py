@@ -50,6 +50,7 @@ from ..learning.checkpoint import CheckpointError, load_checkpoint
 from ..learning.costmaps import planning_costs
 from ..learning.online import Saved, Trained
 from ..learning.trainer import network_from_checkpoint, predict_costs, TrainConfig
+from ..planning.ray_planner import check_address
 
 # The node's defaults, as in config/deep_learch.yaml: online, scenes keep arriving:
 # fewer projection steps per iteration than offline.
@@ -97,6 +98,7 @@ class LearnerNode(LifecycleNode):
         self.config = TrainConfig.from_dict(values)       # ValueError: refuse to start
         if self.get_parameter('device').value not in ('cpu', 'cuda', 'auto'):
             raise ValueError('device must be cpu, cuda or auto')
+        check_address(self.get_parameter('ray_address').value)
         self.checkpoint = self.get_parameter('checkpoint').value
         self.iteration = 0
         self.last_row = {}
@@ -113,7 +115,8 @@ class LearnerNode(LifecycleNode):
         self._size = None
         self._trainer = TrainerClient(self.get_parameter('device').value, self.checkpoint,
                                       self.get_parameter('train_threads').value,
-                                      self.get_parameter('compile_projection').value)
+                                      self.get_parameter('compile_projection').value,
+                                      self.get_parameter('ray_address').value)
         self._active = False
         self._entities = []             # what configure made and cleanup destroys
         self.buffer = self._new_buffer()    # empty until configured (diagnostics read it)
@@ -159,6 +162,9 @@ class LearnerNode(LifecycleNode):
             description="torch.compile the projection's steps in the training process "
                         '(1.5x a step on CPU; needs a C++ compiler, 10 to 30 s to compile)',
             **ro))
+        declare(self, 'ray_address', '', ParameterDescriptor(
+            description="plan on a Ray cluster: 'auto', 'local' or HOST:PORT (empty: this "
+                        "machine's cores, no Ray)", **ro))
 
     def _check_parameters(self, params) -> SetParametersResult:
         """Refuse a set of Deep-LEARCH settings that TrainConfig refuses (the old ones stay)."""

@@ -24,8 +24,8 @@ class TrainerClient:
     """One training process: start it, ask it, end it."""
 
     def __init__(self, device: str, checkpoint: str, threads: int,
-                 compile_projection: bool = False):
-        self._args = (device, checkpoint, threads, compile_projection)
+                 compile_projection: bool = False, ray_address: str = ''):
+        self._args = (device, checkpoint, threads, compile_projection, ray_address)
         self._lock = threading.Lock()       # one request at a time
         self._process = self._conn = None
 

@@ -62,7 +62,7 @@ def exit_with_parent(poll_s: float = 0.5) -> threading.Thread:
 
 
 def trainer_main(conn, config_dict: dict, device: str, checkpoint: str, threads: int,
-                 compile_projection: bool = False) -> None:
+                 compile_projection: bool = False, ray_address: str = '') -> None:
     """Serve the protocol of :mod:`.training_protocol` on ``conn`` until Stop or EOF."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
@@ -73,7 +73,7 @@ def trainer_main(conn, config_dict: dict, device: str, checkpoint: str, threads:
     if threads > 0:
         torch.set_num_threads(threads)
     learning = OnlineLearch(TrainConfig.from_dict(config_dict), device, checkpoint,
-                            compile_projection=compile_projection)
+                            compile_projection=compile_projection, ray_address=ray_address)
     while True:
         try:
             request = conn.recv()

@@ -865,6 +865,17 @@ def plan_many(costs, starts, goals, map_index=None, chunk: int = 1024,
     ``NO_PATH`` and cost ``inf`` for that problem only. ``progress``, if
     given, is called with the number of problems finished after each chunk.
     """
+    problems = validate_problems(costs, starts, goals, map_index)
+    return plan_validated(*problems, chunk=chunk, progress=progress)
+
+
+def validate_problems(costs, starts, goals, map_index=None) -> tuple:
+    """
+    Check a batch of problems as :func:`plan_many` takes them; return them normalised.
+
+    Returns (costs [M, H, W] float64, starts [B, 2], goals [B, 2] snapped,
+    map_index [B] int64); raises what :func:`plan_many` raises for bad input.
+    """
     costs = validate_cost(costs)
     if costs.ndim == 2:
         costs = costs[None]
@@ -880,7 +891,12 @@ def plan_many(costs, starts, goals, map_index=None, chunk: int = 1024,
         raise ValueError(f'map_index must lie in [0, {len(costs)})')
     starts = _validate_points(starts, costs, map_index, 'start')
     goals = _validate_points(goals, costs, map_index, 'goal')
+    return costs, starts, goals, map_index
 
+
+def plan_validated(costs, starts, goals, map_index, chunk: int = 1024,
+                   progress=None) -> BatchPlan:
+    """:func:`plan_many` on problems :func:`validate_problems` has checked."""
     b_total = len(map_index)
     h, w = costs.shape[1:]
     cap = _path_capacity(h, w)
@@ -916,6 +932,20 @@ def plan_many(costs, starts, goals, map_index=None, chunk: int = 1024,
     np.cumsum(lengths, out=offsets[1:])
     points = np.concatenate(paths) if paths else np.empty((0, 2))
     return BatchPlan(points, offsets, path_costs, values, status)
+
+
+def concatenate_plans(parts) -> BatchPlan:
+    """Return the batches ``parts`` (in order) as one :class:`BatchPlan`."""
+    parts = list(parts)
+    if not parts:
+        return BatchPlan(np.empty((0, 2)), np.zeros(1, np.int64), np.empty(0), np.empty(0),
+                         np.empty(0, np.int64))
+    starts = np.cumsum([0] + [len(p.points) for p in parts[:-1]])
+    offsets = np.concatenate([[0]] + [p.offsets[1:] + s for p, s in zip(parts, starts)])
+    return BatchPlan(np.concatenate([p.points for p in parts]), offsets.astype(np.int64),
+                     np.concatenate([p.costs for p in parts]),
+                     np.concatenate([p.values for p in parts]),
+                     np.concatenate([p.status for p in parts]))
 
 
 def plan(cost, start, goal) -> Plan:

@@ -61,14 +61,16 @@ def draw_pairs(rng: np.random.Generator, free: np.ndarray, n: int, min_distance:
     return pairs
 
 
-def demonstrate(true_costs: np.ndarray, rngs, params: DemoParams, progress=None) -> Demonstrations:
+def demonstrate(true_costs: np.ndarray, rngs, params: DemoParams, progress=None,
+                planner=plan_many) -> Demonstrations:
     """
     Plan ``params.per_scene`` demonstrations on each true cost map [N, H, W].
 
     ``rngs`` is one random generator per scene. All scenes' plans run in one
     batch across all cores; the pairs with no path are drawn again and
     re-planned, ``params.max_redraws`` rounds at most. ``progress`` (optional)
-    is called with the number of plans finished, as they finish.
+    is called with the number of plans finished, as they finish. ``planner``:
+    :func:`plan_many` or one of its signature (a Ray planner).
     """
     n_scenes, h, w = true_costs.shape
     costs = true_costs.astype(np.float64)
@@ -85,8 +87,8 @@ def demonstrate(true_costs: np.ndarray, rngs, params: DemoParams, progress=None)
         if not todo:
             break
         index, slot = (np.array(v) for v in zip(*todo))
-        batch = plan_many(costs, pairs[index, slot, 0], pairs[index, slot, 1],
-                          map_index=index, progress=progress)
+        batch = planner(costs, pairs[index, slot, 0], pairs[index, slot, 1],
+                        map_index=index, progress=progress)
         failed = []
         for b, (s, k) in enumerate(todo):
             if batch.status[b] == OK:

@@ -7,10 +7,12 @@ import numpy as np
 from .dataset import Dataset
 from .demonstrations import demonstrate, DemoParams
 from .scenes import make_scene, SceneParams
+from ..planning import plan_many
 
 
 def generate_dataset(kind: str, n_scenes: int, seed: int, scene_params: SceneParams = None,
-                     demo_params: DemoParams = None, progress=None) -> Dataset:
+                     demo_params: DemoParams = None, progress=None,
+                     planner=None) -> Dataset:
     """
     Generate ``n_scenes`` scenes of type ``kind`` with their demonstrations.
 
@@ -18,7 +20,9 @@ def generate_dataset(kind: str, n_scenes: int, seed: int, scene_params: ScenePar
     same seed gives the same data whatever else changes. ``progress``, if given,
     is called as ``progress(stage, n)`` with stage ``'scenes'`` or ``'plans'``.
     The returned ``params`` record everything, including how many demonstration
-    pairs had no path and were redrawn.
+    pairs had no path and were redrawn. ``planner`` plans the demonstrations
+    (default :func:`~deep_learch_ros.planning.plan_many`; a
+    :class:`~deep_learch_ros.planning.ray_planner.RayPlanner` gives the same data).
     """
     scene_params = scene_params or SceneParams()
     demo_params = demo_params or DemoParams()
@@ -36,7 +40,8 @@ def generate_dataset(kind: str, n_scenes: int, seed: int, scene_params: ScenePar
             progress('scenes', 1)
     true_cost = np.stack([s.true_cost for s in scenes])
     demos = demonstrate(true_cost, demo_rngs, demo_params,
-                        progress=None if progress is None else lambda n: progress('plans', n))
+                        progress=None if progress is None else lambda n: progress('plans', n),
+                        planner=planner or plan_many)
     params = {'kind': kind, 'seed': int(seed), 'n_scenes': int(n_scenes),
               'scene': _jsonable(asdict(scene_params)), 'demos': asdict(demo_params),
               'redrawn_pairs': int(demos.redrawn), 'missing_demos': int(demos.missing)}

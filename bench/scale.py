@@ -1,0 +1,126 @@
+"""
+Planning on Ray against the local numba batch: plans per second by workers, task overhead.
+
+Usage: python bench/scale.py [--size 128] [--plans 400] [--workers 1,2] [--repeats 3]
+                             [--out bench/results/scale.json]
+
+One batch of ``--plans`` problems on random ``--size`` maps (costs uniform in
+1..10, a random start and goal each), planned in one process: by the local
+batch (:func:`plan_many`) on 1 thread and on every core, then by a
+:class:`RayPlanner` on a local Ray instance of 1, 2, ... workers (started
+afresh for each count, on loopback; one warm-up call first: workers start and
+load the compiled kernels). The Ray batches are checked equal to the local
+one. The overhead of a task is the round trip of an empty task, over 200 of
+them. Medians of ``--repeats``; the machine is shared, so read the ratios.
+
+From them, the planning of one LEARCH iteration of 100,000 scenes x 20
+demonstrations (2 million plans) at this map size on 16 and 64 cores: plans
+times the one-core time a plan, over the cores, over the measured parallel
+efficiency of the largest worker count here, plus the task overheads.
+"""
+
+import argparse
+import os
+import statistics
+import sys
+import time
+
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), '..'))
+
+from common import default_out, write_report  # noqa: E402
+
+from deep_learch_ros.planning import plan_many  # noqa: E402
+import numba  # noqa: E402
+import numpy as np  # noqa: E402
+
+
+def _median(fn, repeats: int) -> float:
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def problems(size: int, n: int, seed: int):
+    """Return (costs [n, size, size], starts [n, 2], goals [n, 2]): one map a problem."""
+    rng = np.random.default_rng(seed)
+    costs = rng.uniform(1.0, 10.0, (n, size, size))
+    starts = rng.uniform(0, size, (n, 2))
+    goals = rng.uniform(0, size, (n, 2))
+    return costs, starts, goals
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
+    parser.add_argument('--size', type=int, default=128)
+    parser.add_argument('--plans', type=int, default=400)
+    parser.add_argument('--workers', default='1,2')
+    parser.add_argument('--repeats', type=int, default=3)
+    parser.add_argument('--seed', type=int, default=0)
+    parser.add_argument('--out', default=default_out('scale'))
+    args = parser.parse_args(argv)
+    costs, starts, goals = problems(args.size, args.plans, args.seed)
+    cores = numba.get_num_threads()
+    plan_many(costs[:2], starts[:2], goals[:2])          # compile outside the timings
+    numba.set_num_threads(1)
+    one_thread = _median(lambda: plan_many(costs, starts, goals), args.repeats)
+    numba.set_num_threads(cores)
+    expected = plan_many(costs, starts, goals)
+    all_cores = _median(lambda: plan_many(costs, starts, goals), args.repeats)
+    rows = [{'planner': 'local, 1 thread', 'workers': 1, 'seconds': one_thread},
+            {'planner': f'local, {cores} threads', 'workers': cores, 'seconds': all_cores}]
+
+    from deep_learch_ros.planning.ray_planner import RayPlanner
+    overhead = None
+    for workers in (int(w) for w in args.workers.split(',')):
+        t0 = time.perf_counter()
+        planner = RayPlanner('local', num_cpus=workers)
+        started = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        batch = planner(costs, starts, goals)                # warm-up
+        warm_up = time.perf_counter() - t0
+        for name in ('points', 'offsets', 'costs', 'values', 'status'):
+            assert getattr(batch, name).tobytes() == getattr(expected, name).tobytes(), name
+        seconds = _median(lambda: planner(costs, starts, goals), args.repeats)
+        empty = planner.ray.remote(num_cpus=1)(lambda: None)
+        planner.ray.get([empty.remote() for _ in range(20)])
+        t0 = time.perf_counter()
+        planner.ray.get([empty.remote() for _ in range(200)])
+        overhead = (time.perf_counter() - t0) / 200
+        rows.append({'planner': f'ray, {workers} workers', 'workers': workers,
+                     'seconds': seconds, 'start_seconds': started,
+                     'warm_up_seconds': warm_up, 'task_overhead_ms': overhead * 1e3,
+                     'tasks': -(-args.plans // (planner.chunk or max(
+                         16, -(-args.plans // (4 * workers)))))})
+        planner.ray.shutdown()
+    for row in rows:
+        row['plans_per_second'] = args.plans / row['seconds']
+        row['speedup_over_1_thread'] = one_thread / row['seconds']
+        row['efficiency'] = row['speedup_over_1_thread'] / row['workers']
+        print(f'{row["planner"]:>18}: {row["plans_per_second"]:8.1f} plans/s, '
+              f'{row["speedup_over_1_thread"]:.2f}x one thread, efficiency '
+              f'{row["efficiency"]:.2f}'
+              + (f', start {row["start_seconds"]:.1f} s, warm-up {row["warm_up_seconds"]:.1f}'
+                 f' s, {row["task_overhead_ms"]:.2f} ms a task' if 'start_seconds' in row
+                 else ''), flush=True)
+
+    per_plan = one_thread / args.plans
+    ray_rows = [r for r in rows if r['planner'].startswith('ray')]
+    efficiency = ray_rows[-1]['efficiency'] if ray_rows else 1.0
+    plans = 100_000 * 20
+    projection = {}
+    for c in (16, 64):
+        tasks = 4 * c
+        projection[c] = plans * per_plan / c / efficiency + tasks * (overhead or 0) / c
+        print(f'one LEARCH iteration, 100,000 scenes x 20 demonstrations of {args.size}x'
+              f'{args.size} on {c} cores: planning {projection[c] / 60:.1f} min '
+              f'({per_plan * 1e3:.2f} ms a plan on one core, efficiency {efficiency:.2f})')
+    write_report(args.out, {'size': args.size, 'plans': args.plans, 'rows': rows,
+                            'seconds_per_plan_one_core': per_plan,
+                            'projected_iteration_planning_seconds': projection})
+
+
+if __name__ == '__main__':
+    main()

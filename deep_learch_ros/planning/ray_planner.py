@@ -1,0 +1,138 @@
+"""
+Batches of Field D* problems fanned out to a Ray cluster: :class:`RayPlanner`.
+
+A :class:`RayPlanner` is called as :func:`~.field_dstar.plan_many` is and returns
+the same :class:`~.field_dstar.BatchPlan`, bit for bit: the problems are checked
+here (:func:`~.field_dstar.validate_problems`, the same errors), the cost maps go
+into the object store once a call (``ray.put``: one copy, shared by the tasks of
+a node), chunks of problems run as Ray tasks of one CPU each (numba on one
+thread), and the chunks come back in order (:func:`~.field_dstar.concatenate_plans`).
+Each problem is planned alone by the same code, so where it runs changes nothing.
+A task whose worker dies is run again (``max_retries``).
+
+Ray is imported only when a planner is made (``--ray`` on the command line,
+``ray_address`` on the learner); without it nothing of Ray is loaded.
+
+Addresses (:func:`connect`): ``'local'`` starts a Ray instance in this process
+(``num_cpus`` workers); ``'auto'`` joins the cluster running on this machine
+(``ray start --head``, or ``RAY_ADDRESS``) and starts a local one if there is
+none; ``'HOST:PORT'`` joins that cluster. For a local instance, and for a
+cluster on 127.0.0.1, every Ray process listens on 127.0.0.1 only: Ray 2.60
+replaces a loopback ``node_ip_address`` by the machine's outward address and
+listens on all interfaces unless ``RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0``, which
+:func:`connect` sets for those addresses, with ``RAY_worker_niceness=0`` (the
+workers of an instance started here at the driver's priority, not Ray's nice 15),
+and ``RAY_USAGE_STATS_ENABLED=0`` everywhere, unless the environment already
+says otherwise.
+"""
+
+import math
+import os
+import socket
+
+import numpy as np
+
+from .field_dstar import BatchPlan, concatenate_plans, plan_validated, validate_problems
+
+#: Addresses that mean a Ray on this machine, reached over loopback only.
+LOOPBACK = ('local', 'auto', '127.0.0.1', 'localhost')
+
+
+def _is_loopback(address: str) -> bool:
+    return address in LOOPBACK or address.split(':')[0] in LOOPBACK
+
+
+def _check_reachable(address: str, timeout: float = 5.0) -> None:
+    """Raise ConnectionError unless something listens at HOST:PORT (Ray retries for minutes)."""
+    host, _, port = address.rpartition(':')
+    try:
+        socket.create_connection((host, int(port)), timeout=timeout).close()
+    except OSError as exc:
+        raise ConnectionError(f'no Ray cluster answers at {address} ({exc.strerror or exc})')
+
+
+def check_address(address: str) -> None:
+    """Raise ValueError unless ``address`` is empty, 'local', 'auto' or HOST:PORT."""
+    if address and address not in ('local', 'auto') and not (
+            address.rpartition(':')[0] and address.rpartition(':')[2].isdigit()):
+        raise ValueError(f"a Ray address is 'local', 'auto' or HOST:PORT, got {address!r}")
+
+
+def connect(address: str = 'auto', num_cpus: int = None):
+    """
+    Join (or start) the Ray cluster ``address``; return the ``ray`` module.
+
+    Raises ValueError for a malformed address and ConnectionError where no
+    cluster answers at ``address`` (within 5 s). Joining again in the same process is a no-op.
+    """
+    if not address:
+        raise ValueError("a Ray address is 'local', 'auto' or HOST:PORT, got ''")
+    check_address(address)
+    if _is_loopback(address):
+        os.environ.setdefault('RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER', '0')
+        # Ray runs its workers at nice 15: beside other work they starve (25x slower
+        # here beside two training runs); a local planner runs at the driver's priority.
+        os.environ.setdefault('RAY_worker_niceness', '0')
+    os.environ.setdefault('RAY_USAGE_STATS_ENABLED', '0')
+    import ray
+    if ray.is_initialized():
+        return ray
+    options = {'include_dashboard': False, 'log_to_driver': False,
+               'logging_level': 'warning'}
+    if address == 'local':
+        ray.init(num_cpus=num_cpus, **options)
+    elif address == 'auto':
+        try:
+            ray.init(address='auto', **options)
+        except ConnectionError:
+            ray.init(num_cpus=num_cpus, **options)
+    else:
+        _check_reachable(address)
+        ray.init(address=address, **options)
+    return ray
+
+
+def _plan_chunk(costs: np.ndarray, starts: np.ndarray, goals: np.ndarray,
+                map_index: np.ndarray) -> BatchPlan:
+    """Plan one chunk of checked problems on one thread (a Ray task's body)."""
+    import numba
+    numba.set_num_threads(1)
+    return plan_validated(costs, starts, goals, map_index)
+
+
+class RayPlanner:
+    """
+    :func:`~.field_dstar.plan_many` with its problems planned as Ray tasks.
+
+    ``chunk``: problems a task (default: enough for about 4 tasks a CPU of the
+    cluster, at least 16); ``max_retries``: reruns of a task whose worker died.
+    """
+
+    def __init__(self, address: str = 'auto', chunk: int = None, num_cpus: int = None,
+                 max_retries: int = 3):
+        self.ray = connect(address, num_cpus)
+        self.address = address
+        self.chunk = chunk
+        self._task = self.ray.remote(num_cpus=1, max_retries=max_retries)(_plan_chunk)
+
+    def cpus(self) -> int:
+        """Return the cluster's CPUs."""
+        return int(self.ray.cluster_resources().get('CPU', 1))
+
+    def __call__(self, costs, starts, goals, map_index=None, progress=None) -> BatchPlan:
+        """Plan as :func:`~.field_dstar.plan_many` does; ``progress(n)`` after each chunk."""
+        costs, starts, goals, map_index = validate_problems(costs, starts, goals, map_index)
+        total = len(map_index)
+        if total == 0:
+            return concatenate_plans([])
+        chunk = self.chunk or max(16, math.ceil(total / (4 * self.cpus())))
+        maps = self.ray.put(costs)
+        futures = [self._task.remote(maps, starts[lo:lo + chunk], goals[lo:lo + chunk],
+                                     map_index[lo:lo + chunk])
+                   for lo in range(0, total, chunk)]
+        parts = []
+        for future in futures:          # in order: the batch is the problems' order
+            parts.append(self.ray.get(future))
+            if progress is not None:
+                progress(len(parts[-1]))
+        return concatenate_plans(parts)

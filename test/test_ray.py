@@ -1,0 +1,149 @@
+"""Planning on a local Ray cluster of 2 workers: the same plans, iterations and faults survived."""
+
+import os
+import signal
+import threading
+import time
+
+from deep_learch_ros.learning.trainer import LearchTrainer, TrainConfig
+from deep_learch_ros.planning import plan_many, PointInObstacleError
+from deep_learch_ros.planning.ray_planner import check_address, RayPlanner
+from deep_learch_ros.worlds import DemoParams, generate_dataset
+import numpy as np
+import pytest
+import torch
+
+FIELDS = ('points', 'offsets', 'costs', 'values', 'status')
+
+
+#: Loopback in /proc/net/tcp{,6}: 127.0.0.1, ::1 and ::ffff:127.0.0.1 (little-endian words).
+LOOPBACK_HEX = {'0100007F', '0' * 24 + '01000000', '0' * 16 + 'FFFF0000' + '0100007F'}
+
+
+def _listening(loopback: bool) -> set:
+    """Return the TCP sockets listening on (or off) loopback, from /proc/net/tcp{,6}."""
+    found = set()
+    for name in ('tcp', 'tcp6'):
+        try:
+            with open(f'/proc/net/{name}') as f:
+                rows = [line.split() for line in f.readlines()[1:]]
+        except FileNotFoundError:
+            continue
+        for row in rows:
+            address, state = row[1], row[3]
+            if state == '0A' and (address.split(':')[0] in LOOPBACK_HEX) == loopback:
+                found.add((name, address))
+    return found
+
+
+@pytest.fixture(scope='module')
+def ray_planner():
+    before = _listening(loopback=False)
+    planner = RayPlanner('local', num_cpus=2, chunk=16)
+    # Every Ray process listens on loopback only (connect's RAY_ENABLE_... setting).
+    assert _listening(loopback=False) <= before
+    assert planner.cpus() == 2
+    yield planner
+    planner.ray.shutdown()
+
+
+def random_problems(rng, n_maps=12, size=24, n=300):
+    costs = rng.uniform(1.0, 10.0, (n_maps, size, size))
+    costs[rng.random(costs.shape) < 0.25] = np.inf      # some goals unreachable
+    costs[:, 0, 0] = costs[:, -1, -1] = 1.0
+    map_index = rng.integers(0, n_maps, n)
+    starts = np.tile([0.5, 0.5], (n, 1))
+    goals = np.tile([size - 0.5, size - 0.5], (n, 1))
+    starts[::3] = rng.uniform(0, 1, (len(starts[::3]), 2))     # anywhere in the free corner
+    return costs, starts, goals, map_index
+
+
+def assert_same_batch(a, b):
+    for name in FIELDS:
+        x, y = getattr(a, name), getattr(b, name)
+        assert x.dtype == y.dtype and x.shape == y.shape, name
+        assert x.tobytes() == y.tobytes(), f'{name} differs'
+
+
+def test_ray_plans_are_the_local_plans_bit_for_bit(ray_planner):
+    rng = np.random.default_rng(5)
+    costs, starts, goals, map_index = random_problems(rng)
+    local = plan_many(costs, starts, goals, map_index)
+    assert (local.status != 0).any() and (local.status == 0).any()   # both kinds present
+    remote = ray_planner(costs, starts, goals, map_index)
+    assert_same_batch(local, remote)
+    done = []
+    remote = ray_planner(costs, starts, goals, map_index, progress=done.append)
+    assert sum(done) == len(starts) and len(done) == -(-len(starts) // 16)
+
+
+def test_bad_problems_raise_here_as_plan_many_raises(ray_planner):
+    costs = np.ones((1, 8, 8))
+    costs[0, 2, 2] = np.inf
+    with pytest.raises(PointInObstacleError, match=r'start \(2\.5, 2\.5\) lies in an obstacle'):
+        ray_planner(costs, [[2.5, 2.5]], [[6.5, 6.5]])
+    for bad in ('nonsense', 'host:', ':80', 'host:port'):
+        with pytest.raises(ValueError, match='HOST:PORT'):
+            check_address(bad)
+
+
+def _trainers(planner):
+    data = generate_dataset('fully_observable', 40, 11, demo_params=DemoParams(per_scene=8))
+    config = TrainConfig(model='conv_only', width=4, inner_steps=3, seed=4)
+    return LearchTrainer(data, config), LearchTrainer(data, config, planner=planner)
+
+
+def assert_same_iteration(local, remote):
+    a, b = local.history[-1], remote.history[-1]
+    for key in a:
+        if not key.endswith('seconds'):
+            assert np.array_equal(a[key], b[key], equal_nan=True), key
+    for x, y in zip(local.net.state_dict().values(), remote.net.state_dict().values()):
+        assert torch.equal(x, y)
+
+
+def test_a_learch_iteration_on_ray_is_the_local_iteration(ray_planner):
+    local, remote = _trainers(ray_planner)
+    local.step()
+    remote.step()
+    assert_same_iteration(local, remote)
+    data = generate_dataset('moving_object', 6, 2, demo_params=DemoParams(per_scene=4))
+    on_ray = generate_dataset('moving_object', 6, 2, demo_params=DemoParams(per_scene=4),
+                              planner=ray_planner)
+    assert on_ray.demo_points.tobytes() == data.demo_points.tobytes()
+
+
+def _worker_pids(title: str) -> list:
+    """Return the pids of processes whose command line starts with ``title``."""
+    pids = []
+    for pid in os.listdir('/proc'):
+        if pid.isdigit():
+            try:
+                with open(f'/proc/{pid}/cmdline', 'rb') as f:
+                    if f.read().startswith(title.encode()):
+                        pids.append(int(pid))
+            except OSError:
+                pass
+    return pids
+
+
+def test_a_worker_killed_mid_iteration_is_replaced_and_the_iteration_unchanged(ray_planner):
+    local, remote = _trainers(RayPlanner('local', chunk=1))   # many short tasks
+    local.step()
+    killed = []
+
+    def kill_one_busy_worker():
+        deadline = time.monotonic() + 60
+        while not killed and time.monotonic() < deadline:
+            for pid in _worker_pids('ray::_plan_chunk'):
+                os.kill(pid, signal.SIGKILL)
+                killed.append(pid)
+                break
+            time.sleep(0.002)
+
+    killer = threading.Thread(target=kill_one_busy_worker)
+    killer.start()
+    remote.step()
+    killer.join()
+    assert killed, 'no worker was seen planning'
+    assert_same_iteration(local, remote)
