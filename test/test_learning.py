@@ -17,7 +17,8 @@ from deep_learch_ros.learning.metrics import evaluate, path_distances, rank_corr
 from deep_learch_ros.learning.networks import (build_network, GridSizeError, NETWORKS,
                                                replicate_pad)
 from deep_learch_ros.learning.trainer import (add_penalty_gradients, LearchTrainer,
-                                              network_from_checkpoint, TrainConfig)
+                                              network_from_checkpoint, resolve_device,
+                                              TrainConfig)
 from deep_learch_ros.worlds import DemoParams, generate_dataset, save_dataset
 from deep_learch_ros.worlds.generate import params_with
 import numpy as np
@@ -170,6 +171,35 @@ def test_a_compiled_projection_follows_the_eager_one():
     # normalised steps let single weights differ by about a step, 1e-3).
     losses = [t.project(targets, mask) for t in (eager, compiled)]
     assert losses[0] == pytest.approx(losses[1], rel=1e-2)
+
+
+def test_device_selection_and_placement(monkeypatch, tmp_path):
+    # The selection logic, on CPU: auto is CUDA exactly when torch sees one.
+    monkeypatch.setattr(torch.cuda, 'is_available', lambda: True)
+    assert resolve_device('auto') == torch.device('cuda')
+    monkeypatch.setattr(torch.cuda, 'is_available', lambda: False)
+    assert resolve_device('auto') == torch.device('cpu')
+    with pytest.raises(ValueError, match='torch sees no CUDA device'):
+        resolve_device('cuda')
+    monkeypatch.undo()
+    # Placement: every tensor the trainer makes lives on its device.
+    device = 'cuda' if torch.cuda.is_available() else 'cpu'
+    data = small_dataset(n=12, demos=4)
+    trainer = LearchTrainer(data, TrainConfig(model='conv_only', width=4, inner_steps=2),
+                            device=device)
+    trainer.step()
+    want = torch.device(device).type
+    tensors = [trainer.train.inputs, trainer.val.inputs, *trainer.net.parameters(),
+               *trainer.net.buffers()]
+    assert {t.device.type for t in tensors} == {want}
+    assert np.isfinite(trainer.history[-1]['val_loss'])
+    if not torch.cuda.is_available():       # the command line says so, in one line
+        save_dataset(data, tmp_path / 'data.npz')
+        out = subprocess.run([BIN, 'train', '--data', str(tmp_path / 'data.npz'), '--out',
+                              str(tmp_path / 'run'), '--device', 'cuda'],
+                             capture_output=True, text=True)
+        assert out.returncode == 2
+        assert out.stderr.strip().splitlines()[-1].endswith('torch sees no CUDA device')
 
 
 def test_learning_reaches_a_rank_and_ratio_that_a_constant_cost_does_not():
