@@ -3,6 +3,8 @@
 import json
 import os
 import platform
+import statistics
+import time
 
 
 def default_out(name: str) -> str:
@@ -17,3 +19,13 @@ def write_report(path: str, report: dict) -> None:
     with open(path, 'w') as f:
         json.dump(report, f, indent=2)
     print(f'wrote {path}')
+
+
+def median_seconds(fn, repeats: int) -> float:
+    """Return the median wall-clock seconds of ``repeats`` calls of ``fn()``."""
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)

@@ -13,28 +13,18 @@ planner on all cores for ``--batch`` problems on 64x64 maps. Medians of
 
 import argparse
 import os
-import statistics
 import sys
 import time
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), '..'))
 
-from common import default_out, write_report  # noqa: E402
+from common import default_out, median_seconds, write_report  # noqa: E402
 
 from deep_learch_ros.planning import plan, plan_many  # noqa: E402
 from deep_learch_ros.planning.grid_graph import corner_graph  # noqa: E402
 import numba  # noqa: E402
 import numpy as np  # noqa: E402
 from scipy.sparse.csgraph import dijkstra  # noqa: E402
-
-
-def _median_seconds(fn, repeats):
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
 
 
 def main(argv=None):
@@ -55,13 +45,13 @@ def main(argv=None):
     for size in (64, 128, 256):
         cost = rng.uniform(1.0, 10.0, (size, size))
         goal = (size, size)
-        fdstar = _median_seconds(lambda: plan(cost, (0, 0), goal), args.repeats)
+        fdstar = median_seconds(lambda: plan(cost, (0, 0), goal), args.repeats)
 
         def scipy_dijkstra():
             graph = corner_graph(cost)
             dijkstra(graph, directed=True, indices=size * (size + 1) + size)   # symmetric
 
-        scipy_t = _median_seconds(scipy_dijkstra, args.repeats)
+        scipy_t = median_seconds(scipy_dijkstra, args.repeats)
         nodes = (size + 1) ** 2
         rows.append({'size': size, 'nodes': nodes, 'field_dstar_ms': fdstar * 1e3,
                      'scipy_dijkstra_ms': scipy_t * 1e3,

@@ -2,12 +2,13 @@
 The projection's Adam step against a bare PyTorch training step of the same network.
 
 Usage: python bench/projection_step.py [--steps 200] [--repeats 5] [--width 16]
-                                       [--threads 1] [--no-compile]
+                                       [--threads 1] [--size 32] [--networks NAME,...]
+                                       [--no-compile]
                                        [--out bench/results/projection_step.json]
 
-For each network, on 32x32 fully observable scenes with a batch of 32 (the package's
-defaults): the bare step (a fixed batch: forward, masked squared loss, backward, Adam;
-nothing else) and the projection's step (``LearchTrainer.project``: batch drawn,
+For each network, on 32x32 (``--size``) fully observable scenes with a batch of 32
+(the package's defaults): the bare step (a fixed batch: forward, masked squared loss,
+backward, Adam; nothing else) and the projection's step (``LearchTrainer.project``: batch drawn,
 indexed and transformed by a random symmetry, proximal and weight-decay terms),
 median seconds a step over ``--repeats`` runs of ``--steps`` steps, in one process
 one after the other, and their ratio; then the same two with the loss compiled
@@ -28,6 +29,7 @@ from deep_learch_ros.learning.networks import NETWORKS  # noqa: E402
 from deep_learch_ros.learning.trainer import (  # noqa: E402
     LearchTrainer, masked_regression_loss, TrainConfig)
 from deep_learch_ros.worlds import DemoParams, generate_dataset  # noqa: E402
+from deep_learch_ros.worlds.generate import params_with  # noqa: E402
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
@@ -67,14 +69,17 @@ def main(argv=None):
     parser.add_argument('--repeats', type=int, default=5)
     parser.add_argument('--width', type=int, default=16)
     parser.add_argument('--threads', type=int, default=1)
+    parser.add_argument('--size', type=int, default=32, help='grid side, cells')
+    parser.add_argument('--networks', default=','.join(NETWORKS))
     parser.add_argument('--no-compile', dest='compile', action='store_false',
                         help='eager steps only')
     parser.add_argument('--out', default=default_out('projection_step'))
     args = parser.parse_args(argv)
     torch.set_num_threads(args.threads)
-    data = generate_dataset('fully_observable', 80, 0, demo_params=DemoParams(per_scene=10))
+    data = generate_dataset('fully_observable', 80, 0, params_with(args.size),
+                            DemoParams(per_scene=10))
     rows = []
-    for name in NETWORKS:
+    for name in args.networks.split(','):
         trainer = LearchTrainer(data, TrainConfig(model=name, width=args.width,
                                                   inner_steps=args.steps))
         costs, plans = trainer.loss_augmented_plans()
@@ -84,7 +89,7 @@ def main(argv=None):
         targets = np.where(mask, targets, 0.0)
         bare, projection = timed_pair(trainer, targets, mask, args.steps, args.repeats,
                                       masked_regression_loss)
-        row = {'network': name, 'width': args.width, 'threads': args.threads,
+        row = {'network': name, 'width': args.width, 'threads': args.threads, 'size': args.size,
                'bare_step_ms': bare * 1e3, 'projection_step_ms': projection * 1e3}
         row['ratio'] = row['projection_step_ms'] / row['bare_step_ms']
         line = (f'{name:>20}: bare {row["bare_step_ms"]:.2f} ms, projection '

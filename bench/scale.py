@@ -21,26 +21,16 @@ efficiency of the largest worker count here, plus the task overheads.
 
 import argparse
 import os
-import statistics
 import sys
 import time
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), '..'))
 
-from common import default_out, write_report  # noqa: E402
+from common import default_out, median_seconds, write_report  # noqa: E402
 
 from deep_learch_ros.planning import plan_many  # noqa: E402
 import numba  # noqa: E402
 import numpy as np  # noqa: E402
-
-
-def _median(fn, repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
 
 
 def problems(size: int, n: int, seed: int):
@@ -65,10 +55,10 @@ def main(argv=None):
     cores = numba.get_num_threads()
     plan_many(costs[:2], starts[:2], goals[:2])          # compile outside the timings
     numba.set_num_threads(1)
-    one_thread = _median(lambda: plan_many(costs, starts, goals), args.repeats)
+    one_thread = median_seconds(lambda: plan_many(costs, starts, goals), args.repeats)
     numba.set_num_threads(cores)
     expected = plan_many(costs, starts, goals)
-    all_cores = _median(lambda: plan_many(costs, starts, goals), args.repeats)
+    all_cores = median_seconds(lambda: plan_many(costs, starts, goals), args.repeats)
     rows = [{'planner': 'local, 1 thread', 'workers': 1, 'seconds': one_thread},
             {'planner': f'local, {cores} threads', 'workers': cores, 'seconds': all_cores}]
 
@@ -83,7 +73,7 @@ def main(argv=None):
         warm_up = time.perf_counter() - t0
         for name in ('points', 'offsets', 'costs', 'values', 'status'):
             assert getattr(batch, name).tobytes() == getattr(expected, name).tobytes(), name
-        seconds = _median(lambda: planner(costs, starts, goals), args.repeats)
+        seconds = median_seconds(lambda: planner(costs, starts, goals), args.repeats)
         empty = planner.ray.remote(num_cpus=1)(lambda: None)
         planner.ray.get([empty.remote() for _ in range(20)])
         t0 = time.perf_counter()
