@@ -135,16 +135,20 @@ def make_path(points_m: np.ndarray, frame_id: str, stamp: Time) -> Path:
     behind = points_m[np.maximum(np.arange(-1, n - 1), 0)]
     half = 0.5 * np.arctan2(ahead[:, 1] - behind[:, 1], ahead[:, 0] - behind[:, 0])
     poses = []
-    # Plain floats and one loop: rclpy's message setters dominate (0.4 ms for 70 poses).
+    # Plain floats, one loop, each nested message fetched once: rclpy's property
+    # getters and setters are the cost (about 7 us a pose).
+    header = msg.header
     for x, y, qz, qw in zip(points_m[:, 0].tolist(), points_m[:, 1].tolist(),
                             np.sin(half).tolist(), np.cos(half).tolist()):
-        pose = PoseStamped()
-        pose.header = msg.header
-        pose.pose.position.x = x
-        pose.pose.position.y = y
-        pose.pose.orientation.z = qz
-        pose.pose.orientation.w = qw
-        poses.append(pose)
+        stamped = PoseStamped()
+        stamped.header = header
+        pose = stamped.pose
+        position, orientation = pose.position, pose.orientation
+        position.x = x
+        position.y = y
+        orientation.z = qz
+        orientation.w = qw
+        poses.append(stamped)
     msg.poses = poses
     return msg
 
