@@ -88,8 +88,25 @@ def connect(address: str = 'auto', num_cpus: int = None):
             ray.init(num_cpus=num_cpus, **options)
     else:
         _check_reachable(address)
+        _use_token_if_there_is_one()
         ray.init(address=address, **options)
     return ray
+
+
+def _use_token_if_there_is_one() -> None:
+    """
+    Send this machine's Ray token (``ray start`` made one) to a cluster named by address.
+
+    Ray 2.60 does so for ``address='auto'`` only; a HOST:PORT of a cluster with token
+    authentication (the default) is otherwise refused. ``RAY_AUTH_MODE`` set by the user
+    is kept.
+    """
+    try:
+        from ray._private.authentication.authentication_token_setup import (
+            maybe_enable_token_auth_if_token_available)
+    except ImportError:         # a Ray without token authentication
+        return
+    maybe_enable_token_auth_if_token_available(warn_if_disabled=False)
 
 
 def _plan_chunk(costs: np.ndarray, starts: np.ndarray, goals: np.ndarray,
