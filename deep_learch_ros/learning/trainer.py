@@ -249,8 +249,12 @@ class LearchTrainer:
         self.history = []
 
     def _new_network(self, size):
-        cfg = self.config
-        return network_for(cfg, size).to(self.device)
+        net = network_for(self.config, size).to(self.device)
+        if self.device.type == 'cpu':
+            # channels-last convolutions: 1.2 to 1.4x an eager step on CPU, compiled the same
+            # (docs/results/scale.md)
+            net = net.to(memory_format=torch.channels_last)
+        return net
 
     def set_data(self, dataset, split=None) -> None:
         """
@@ -348,6 +352,8 @@ class LearchTrainer:
                 k = int(self.rng.integers(N_SYMMETRIES))
                 # contiguous: one memory layout for every symmetry (one compiled graph)
                 x, y, m = (grid_symmetry(v, k).contiguous() for v in (x, y, m))
+            if self.device.type == 'cpu':
+                x = x.contiguous(memory_format=torch.channels_last)
             loss = regression(self.net, x, y, m)
             optimiser.zero_grad(set_to_none=True)
             loss.backward()
