@@ -38,7 +38,7 @@ def bare_step_seconds(trainer, targets, mask, steps: int, loss_fn) -> float:
     """Seconds a step of plain training on one fixed batch of the projection's size."""
     net = trainer.net
     batch = min(trainer.config.batch_scenes, len(targets))
-    x = trainer.train.inputs[:batch]
+    x = trainer.train.inputs[:batch].contiguous(memory_format=trainer.memory_format)
     y = torch.from_numpy(targets[:batch])
     m = torch.from_numpy(mask[:batch])
     optimiser = torch.optim.Adam(net.parameters(), lr=trainer.config.learning_rate)
@@ -95,9 +95,9 @@ def main(argv=None):
         line = (f'{name:>20}: bare {row["bare_step_ms"]:.2f} ms, projection '
                 f'{row["projection_step_ms"]:.2f} ms a step, ratio {row["ratio"]:.2f}')
         if args.compile:
-            trainer.compile_projection = True
+            compiled = torch.compile(masked_regression_loss, dynamic=False)
+            trainer.regression_loss = compiled      # what compile_projection=True sets
             start = time.perf_counter()     # the first call compiles forward and backward
-            compiled = trainer._regression_loss()
             bare_step_seconds(trainer, targets, mask, 2, compiled)
             row['compile_seconds'] = time.perf_counter() - start
             bare, projection = timed_pair(trainer, targets, mask, args.steps, args.repeats,

@@ -82,8 +82,7 @@ def main(argv=None):
         rows.append({'planner': f'ray, {workers} workers', 'workers': workers,
                      'seconds': seconds, 'start_seconds': started,
                      'warm_up_seconds': warm_up, 'task_overhead_ms': overhead * 1e3,
-                     'tasks': -(-args.plans // (planner.chunk or max(
-                         16, -(-args.plans // (4 * workers)))))})
+                     'tasks': -(-args.plans // planner.chunk_size(args.plans))})
         planner.ray.shutdown()
     for row in rows:
         row['plans_per_second'] = args.plans / row['seconds']

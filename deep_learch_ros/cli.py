@@ -94,9 +94,10 @@ def cmd_generate(args) -> int:
 
 
 def _planner(address):
-    """Return the planner of ``--ray ADDRESS``: a RayPlanner, or None (plan here)."""
+    """Return the planner of ``--ray ADDRESS``: a RayPlanner, or plan_many (plan here)."""
+    from .planning import plan_many
     if not address:
-        return None
+        return plan_many
     from .planning.ray_planner import RayPlanner
     try:
         return RayPlanner(address)

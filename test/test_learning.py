@@ -158,7 +158,7 @@ def test_a_compiled_projection_follows_the_eager_one():
     results = []
     for trainer in (eager, compiled):
         trainer.net.train()
-        loss = trainer._regression_loss()(trainer.net, x, y, m)
+        loss = trainer.regression_loss(trainer.net, x, y, m)
         loss.backward()
         results.append((float(loss), [p.grad.clone() for p in trainer.net.parameters()],
                         [b.clone() for b in trainer.net.buffers()]))

@@ -47,7 +47,8 @@ def write_metrics(out_dir: str, runs: dict) -> str:
 
 def run_experiment(dataset, base: TrainConfig, inner_steps, iterations: int, out_dir: str,
                    resume: bool = False, baseline: bool = False, device: str = 'cpu',
-                   progress=None, compile_projection: bool = False, planner=None) -> dict:
+                   progress=None, compile_projection: bool = False,
+                   planner=plan_many) -> dict:
     """
     Train one run per K in ``inner_steps`` (and the K = 1 baseline); return the runs.
 
@@ -63,7 +64,7 @@ def run_experiment(dataset, base: TrainConfig, inner_steps, iterations: int, out
     for config, name in plans:
         trainer = LearchTrainer(dataset, config, device,
                                 compile_projection=compile_projection and config.inner_steps > 1,
-                                planner=planner or plan_many)
+                                planner=planner)
         path = checkpoint_path(out_dir, name)
         if resume and os.path.exists(path):
             trainer.load_state(load_checkpoint(path))

@@ -231,10 +231,13 @@ class LearchTrainer:
         self.device = resolve_device(device)
         # plan_many, or one of its signature (a RayPlanner): every plan of the run
         self.planner = planner
-        # torch.compile the projection's loss (forward and backward): 1.7x a step on
-        # CPU for conv_only (bench/projection_step.py), tens of seconds to compile
-        self.compile_projection = bool(compile_projection)
-        self._compiled = {}
+        # The projection's loss, forward and backward; compiled (lazily, on its first
+        # call): 1.5 to 1.7x a step on CPU (docs/results/scale.md), seconds to compile.
+        self.regression_loss = (torch.compile(masked_regression_loss, dynamic=False)
+                                if compile_projection else masked_regression_loss)
+        # channels-last convolutions: 1.2 to 1.4x an eager step on CPU, compiled the same
+        self.memory_format = (torch.channels_last if self.device.type == 'cpu'
+                              else torch.contiguous_format)
         self._margin_cache = {}
         size = dataset.occupancy.shape[1]
         if dataset.occupancy.shape[2] != size:
@@ -249,12 +252,7 @@ class LearchTrainer:
         self.history = []
 
     def _new_network(self, size):
-        net = network_for(self.config, size).to(self.device)
-        if self.device.type == 'cpu':
-            # channels-last convolutions: 1.2 to 1.4x an eager step on CPU, compiled the same
-            # (docs/results/scale.md)
-            net = net.to(memory_format=torch.channels_last)
-        return net
+        return network_for(self.config, size).to(self.device, memory_format=self.memory_format)
 
     def set_data(self, dataset, split=None) -> None:
         """
@@ -338,7 +336,6 @@ class LearchTrainer:
         keep = torch.from_numpy(mask).to(self.device)
         n = len(target)
         batch = min(cfg.batch_scenes, n)
-        regression = self._regression_loss()
         self.net.train()
         loss_value = float('nan')
         for _ in range(cfg.inner_steps):
@@ -350,26 +347,17 @@ class LearchTrainer:
             y = target[idx]
             if cfg.augment and x.shape[-1] == x.shape[-2]:
                 k = int(self.rng.integers(N_SYMMETRIES))
-                # contiguous: one memory layout for every symmetry (one compiled graph)
-                x, y, m = (grid_symmetry(v, k).contiguous() for v in (x, y, m))
-            if self.device.type == 'cpu':
-                x = x.contiguous(memory_format=torch.channels_last)
-            loss = regression(self.net, x, y, m)
+                x, y, m = (grid_symmetry(v, k) for v in (x, y, m))
+            # one memory layout for every symmetry (one compiled graph), copied once
+            x = x.contiguous(memory_format=self.memory_format)
+            loss = self.regression_loss(self.net, x, y.contiguous(), m.contiguous(),
+                                        log_space=cfg.exponentiated)
             optimiser.zero_grad(set_to_none=True)
             loss.backward()
             add_penalty_gradients(params, anchor, cfg.proximal, cfg.weight_decay)
             optimiser.step()
             loss_value = float(loss.detach())
         return loss_value
-
-    def _regression_loss(self):
-        """Return the masked regression loss function, compiled if the trainer compiles."""
-        loss = masked_regression_loss if self.config.exponentiated else masked_cost_loss
-        if not self.compile_projection:
-            return loss
-        if loss not in self._compiled:
-            self._compiled[loss] = torch.compile(loss, dynamic=False)
-        return self._compiled[loss]
 
     def masked_loss(self, targets: np.ndarray, mask: np.ndarray) -> float:
         """
@@ -501,22 +489,18 @@ class LearchTrainer:
         self.history = [dict(row) for row in state['history']]
 
 
-def masked_regression_loss(net, x: torch.Tensor, y: torch.Tensor,
-                           m: torch.Tensor) -> torch.Tensor:
+def masked_regression_loss(net, x: torch.Tensor, y: torch.Tensor, m: torch.Tensor,
+                           log_space: bool = True) -> torch.Tensor:
     """
     Return ``1/2 mean over m of (log c - y)^2`` for inputs x [B, C, H, W].
 
-    y [B, H, W] are log-cost targets, m [B, H, W] the cells that have one. The
-    mean is a masked sum over a fixed-size tensor (not ``[m]`` indexing, whose
-    size changes batch to batch), so a compiled graph is reused.
+    y [B, H, W] are log-cost targets (costs when not ``log_space``), m [B, H, W]
+    the cells that have one. The mean is a masked sum over a fixed-size tensor
+    (not ``[m]`` indexing, whose size changes batch to batch), so a compiled
+    graph is reused.
     """
-    err = torch.where(m, net.log_cost(x) - y, 0.0)
-    return 0.5 * (err ** 2).sum() / m.sum()
-
-
-def masked_cost_loss(net, x: torch.Tensor, y: torch.Tensor, m: torch.Tensor) -> torch.Tensor:
-    """Return :func:`masked_regression_loss` with costs in place of log-costs."""
-    err = torch.where(m, net(x) - y, 0.0)
+    pred = net.log_cost(x) if log_space else net(x)
+    err = torch.where(m, pred - y, 0.0)
     return 0.5 * (err ** 2).sum() / m.sum()
 
 

@@ -39,7 +39,7 @@ LOOPBACK = ('local', 'auto', '127.0.0.1', 'localhost')
 
 
 def _is_loopback(address: str) -> bool:
-    return address in LOOPBACK or address.split(':')[0] in LOOPBACK
+    return address.split(':')[0] in LOOPBACK
 
 
 def _check_reachable(address: str, timeout: float = 5.0) -> None:
@@ -128,7 +128,6 @@ class RayPlanner:
     def __init__(self, address: str = 'auto', chunk: int = None, num_cpus: int = None,
                  max_retries: int = 3):
         self.ray = connect(address, num_cpus)
-        self.address = address
         self.chunk = chunk
         self._task = self.ray.remote(num_cpus=1, max_retries=max_retries)(_plan_chunk)
 
@@ -136,13 +135,17 @@ class RayPlanner:
         """Return the cluster's CPUs."""
         return int(self.ray.cluster_resources().get('CPU', 1))
 
+    def chunk_size(self, total: int) -> int:
+        """Return the problems a task for a batch of ``total``."""
+        return self.chunk or max(16, math.ceil(total / (4 * self.cpus())))
+
     def __call__(self, costs, starts, goals, map_index=None, progress=None) -> BatchPlan:
         """Plan as :func:`~.field_dstar.plan_many` does; ``progress(n)`` after each chunk."""
         costs, starts, goals, map_index = validate_problems(costs, starts, goals, map_index)
         total = len(map_index)
         if total == 0:
             return concatenate_plans([])
-        chunk = self.chunk or max(16, math.ceil(total / (4 * self.cpus())))
+        chunk = self.chunk_size(total)
         maps = self.ray.put(costs)
         futures = [self._task.remote(maps, starts[lo:lo + chunk], goals[lo:lo + chunk],
                                      map_index[lo:lo + chunk])

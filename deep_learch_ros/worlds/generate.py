@@ -12,7 +12,7 @@ from ..planning import plan_many
 
 def generate_dataset(kind: str, n_scenes: int, seed: int, scene_params: SceneParams = None,
                      demo_params: DemoParams = None, progress=None,
-                     planner=None) -> Dataset:
+                     planner=plan_many) -> Dataset:
     """
     Generate ``n_scenes`` scenes of type ``kind`` with their demonstrations.
 
@@ -41,7 +41,7 @@ def generate_dataset(kind: str, n_scenes: int, seed: int, scene_params: ScenePar
     true_cost = np.stack([s.true_cost for s in scenes])
     demos = demonstrate(true_cost, demo_rngs, demo_params,
                         progress=None if progress is None else lambda n: progress('plans', n),
-                        planner=planner or plan_many)
+                        planner=planner)
     params = {'kind': kind, 'seed': int(seed), 'n_scenes': int(n_scenes),
               'scene': _jsonable(asdict(scene_params)), 'demos': asdict(demo_params),
               'redrawn_pairs': int(demos.redrawn), 'missing_demos': int(demos.missing)}
