@@ -6,6 +6,7 @@ import time
 from deep_learch_ros.planning import (InvalidCostMapError, NoPathError, path_cost, plan,
                                       plan_many, PointInObstacleError, PointOutsideMapError,
                                       value_function)
+from deep_learch_ros.planning.field_dstar import compute_cost
 from deep_learch_ros.planning.grid_graph import corner_distances
 from grid_checks import assert_path_respects_walls, closed_corners, diagonal_wall
 import numpy as np
@@ -63,6 +64,33 @@ def test_uniform_cost_is_euclidean_and_beats_8_connected(degrees):
         assert result.cost < eight * (1 - 1e-3)
     else:
         assert result.cost == pytest.approx(eight, rel=1e-9)
+
+
+def test_compute_cost_is_the_best_of_the_four_moves_by_brute_force():
+    """The closed forms equal a fine grid search over every move of the pair."""
+    rng = np.random.default_rng(11)
+    t = np.linspace(0.0, 1.0, 20001)
+    kinds = set()
+    for _ in range(3000):
+        c, b = rng.uniform(0.1, 10.0, 2)
+        g1, g2 = rng.uniform(0.0, 20.0, 2)
+        if rng.random() < 0.1:
+            b = np.inf
+        value, kind, t_best = compute_cost(g1, g2, c, b)
+        # Along the edge s-s1 to s1; diagonal to s2; straight to the point of s1-s2 at
+        # t (its value linear from g1 to g2); along s-s1 for t, then straight to s2.
+        moves = [min(c, b) + g1, math.sqrt(2.0) * c + g2,
+                 np.min(c * np.sqrt(1.0 + t * t) + g1 + t * (g2 - g1))]
+        if np.isfinite(b):
+            moves.append(np.min(b * t + c * np.sqrt((1.0 - t) ** 2 + 1.0) + g2))
+        assert value == pytest.approx(min(moves), abs=1e-7)
+        # The move it names costs what it says.
+        if kind == 3:
+            assert c * math.hypot(1.0, t_best) + g1 + t_best * (g2 - g1) == pytest.approx(value)
+        elif kind == 4:
+            assert b * t_best + c * math.hypot(1.0 - t_best, 1.0) + g2 == pytest.approx(value)
+        kinds.add(kind)
+    assert kinds == {1, 2, 3, 4}
 
 
 def test_never_worse_than_8_connected_dijkstra_and_same_reachability():
