@@ -119,28 +119,25 @@ def compute_cost(g1, g2, c, b):
         if v < best:
             best = v
             kind = 2
-        # The two interpolated moves below have closed forms with one square root:
-        # with r = sqrt(c^2 - f^2), c sqrt(1 + y^2) + f (1 - y) at y = f / r is
-        # r + f (likewise with b). Where y would pass 1 the move is the diagonal one.
         if g1 > g2:
+            # Crossing c to the point of s1-s2 at y (value g1 - f y, f = g1 - g2) is
+            # best at y = f / r, r = sqrt(c^2 - f^2), where c sqrt(1 + y^2) - f y = r;
+            # if f > b, running along s-s1 for 1 - b / r first and then straight to
+            # s2 is better, and costs r + b with r = sqrt(c^2 - b^2). One form, e =
+            # min(f, b): r + e beyond g2, when e < r (past that the diagonal is best).
             f = g1 - g2
-            if f <= b:
-                if c > f:
-                    r = math.sqrt(c * c - f * f)
-                    if f < r:
-                        v = r + f + g2
-                        if v < best:
-                            best = v
-                            kind = 3
-                            t = f / r
-            elif c > b:
-                r = math.sqrt(c * c - b * b)
-                if b < r:
-                    v = r + b + g2
-                    if v < best:
-                        best = v
+            e = min(f, b)
+            if 2.0 * e * e < c * c:
+                r = math.sqrt(c * c - e * e)
+                v = r + e + g2
+                if v < best:
+                    best = v
+                    if f <= b:
+                        kind = 3
+                        t = e / r
+                    else:
                         kind = 4
-                        t = 1.0 - b / r
+                        t = 1.0 - e / r
     return best, kind, t
 
 
@@ -364,9 +361,10 @@ def _search_expand(padded, work, size, sx, sy, margin):
                 g2 = value[s + s2_off[k]]
                 c = cells[s + c_off[k]]
                 b = cells[s + b_off[k]]
-                # Every move of the pair costs at least min(c, b) beyond
-                # min(g1, g2): skip the pair when that cannot beat the key.
-                if min(g1, g2) + min(c, b) >= best:
+                # A bound on every move of the pair: the axis move costs min(c, b)
+                # + g1, the others at least c + g2 (r + e >= c in compute_cost).
+                # Skip the pair when that cannot beat the key.
+                if min(min(c, b) + g1, c + g2) >= best:
                     continue
                 v, _, _ = compute_cost(g1, g2, c, b)
                 if v < best:
