@@ -6,9 +6,10 @@ import time
 from deep_learch_ros.planning import (InvalidCostMapError, NoPathError, path_cost, plan,
                                       plan_many, PointInObstacleError, PointOutsideMapError,
                                       value_function)
-from deep_learch_ros.planning.field_dstar import compute_cost
+from deep_learch_ros.planning.field_dstar import compute_cost, validate_problems
 from deep_learch_ros.planning.grid_graph import corner_distances
-from grid_checks import assert_path_respects_walls, closed_corners, diagonal_wall
+from grid_checks import (assert_path_respects_walls, closed_corners, diagonal_wall,
+                         touching_free_cells)
 import numpy as np
 import pytest
 from scipy.ndimage import label
@@ -225,6 +226,34 @@ def test_batched_planning_of_many_problems_on_a_shared_map():
     batch = plan_many(cost, starts, goals)
     expected = np.hypot(16.0, goals[:, 1])
     np.testing.assert_allclose(batch.costs, expected, rtol=0.005)
+
+
+def test_end_points_are_checked_on_their_own_map_of_a_batch():
+    """Each start is refused exactly when a brute-force look at its own map says so."""
+    rng = np.random.default_rng(5)
+    costs = np.stack([random_map(rng, 6, 7, obstacle_fraction=0.45) for _ in range(3)])
+    goal = None
+    checked = {'ok': 0, 'obstacle': 0, 'corner': 0}
+    for _ in range(600):
+        m = int(rng.integers(3))
+        # Nodes, edge points and cell interiors, all inside the map.
+        x = rng.integers(0, 8) if rng.random() < 0.5 else rng.uniform(0, 7)
+        y = rng.integers(0, 7) if rng.random() < 0.5 else rng.uniform(0, 6)
+        x, y = float(min(x, 7)), float(y)
+        free = touching_free_cells(costs[m], x, y)
+        corner = x == int(x) and y == int(y) and closed_corners(costs[m])[int(y), int(x)]
+        expected = 'obstacle' if not free else 'corner' if corner else 'ok'
+        if goal is None or not touching_free_cells(costs[m], *goal):
+            goal = next((c + 0.5, r + 0.5) for r, c in zip(*np.nonzero(np.isfinite(costs[m]))))
+        index = np.array([m])
+        if expected == 'ok':
+            validate_problems(costs, [(x, y)], [goal], index)
+        else:
+            match = 'in an obstacle' if expected == 'obstacle' else 'on a corner between'
+            with pytest.raises(PointInObstacleError, match=match):
+                validate_problems(costs, [(x, y)], [goal], index)
+        checked[expected] += 1
+    assert min(checked.values()) > 10, checked
 
 
 def test_start_equals_goal():
