@@ -74,6 +74,7 @@
     reset_each_iteration: false
     augment: true                  # the grid's 8 symmetries
     lethal_occupied: true          # occupied cells lethal (100 in learned_costmap)
+    occupied_above: 2.0            # occupied cells learned at least 2x the costliest free one
     average: 0.0                   # moving average of the weights over iterations (0: off)
     min_scenes: 8
     max_scenes: 2000               # memory cap: the oldest scenes go first (counted)

@@ -12,7 +12,7 @@ from deep_learch_ros.learning.checkpoint import (CheckpointError, load_checkpoin
                                                  save_checkpoint)
 from deep_learch_ros.learning.costmaps import reference_costs
 from deep_learch_ros.learning.functional_gradient import (margin_map, margin_maps,
-                                                          regression_targets)
+                                                          occupied_targets, regression_targets)
 from deep_learch_ros.learning.metrics import evaluate, path_distances, rank_correlation
 from deep_learch_ros.learning.networks import (build_network, GridSizeError, NETWORKS,
                                                replicate_pad)
@@ -21,6 +21,7 @@ from deep_learch_ros.learning.trainer import (add_penalty_gradients, LearchTrain
                                               TrainConfig)
 from deep_learch_ros.worlds import DemoParams, generate_dataset, save_dataset
 from deep_learch_ros.worlds.generate import params_with
+from deep_learch_ros.worlds.occupancy import OCCUPIED
 import numpy as np
 import pytest
 import torch
@@ -216,8 +217,44 @@ def test_learning_reaches_a_rank_and_ratio_that_a_constant_cost_does_not():
     assert after['cost_ratio'] < constant['cost_ratio'] - 0.1
     assert after['cost_ratio'] < before['cost_ratio'] - 0.05
     assert after['success_rate'] == 1.0          # occupied cells are lethal
+    # Taught to price the obstacles it plans round: planned on as learned everywhere,
+    # no plan crosses one (0.82 of them succeed with occupied_above=0, by the test below).
+    everywhere = evaluate(trainer.costs(val.inputs), margins, val.data, 0.05, False)
+    assert everywhere['success_rate'] >= 0.97
     history = trainer.history
     assert len(history) == 5 and history[-1]['planner_calls'] == 4 * trainer.train.data.n_demos
+
+
+def test_without_occupied_targets_lethal_training_leaves_obstacles_unpriced():
+    """The same run as above with occupied_above=0: plans on the cost as learned cross walls."""
+    data = generate_dataset('fully_observable', 64, 7, params_with(32), DemoParams(per_scene=10))
+    trainer = LearchTrainer(data, TrainConfig(width=8, inner_steps=100, seed=0,
+                                              occupied_above=0.0))
+    trainer.run(4)
+    val = trainer.val
+    margins = margin_maps(val.data, 1.0, 2.0)
+    everywhere = evaluate(trainer.costs(val.inputs), margins, val.data, 0.05, False)
+    assert everywhere['success_rate'] < 0.9
+
+
+def test_occupied_targets_are_what_a_direct_computation_gives():
+    occupancy = np.zeros((3, 2, 3), dtype=np.int8)
+    occupancy[:, 0, 1] = OCCUPIED
+    occupancy[1, 1, 2] = OCCUPIED
+    occupancy[2] = OCCUPIED                      # nothing but obstacles
+    costs = np.array([[[1.0, 0.5, 2.0], [1.5, 1.0, 3.0]],        # free max 3: needs 6
+                      [[1.0, 9.0, 2.0], [1.5, 1.0, 4.0]],        # free max 2: 9, 4 both fine
+                      [[1.0, 1.0, 1.0], [1.0, 1.0, 1.0]]])
+    targets, mask = occupied_targets(costs, occupancy, 2.0)
+    expected = np.zeros_like(mask)
+    expected[0, 0, 1] = True
+    assert (mask == expected).all()
+    assert targets[0, 0, 1] == pytest.approx(6.0) and (targets[~mask] == 0).all()
+    log_targets, log_mask = occupied_targets(costs, occupancy, 2.0, exponentiated=True)
+    assert (log_mask == mask).all() and log_targets[0, 0, 1] == pytest.approx(np.log(6.0))
+    # Above the bar already: nothing to do; a higher bar catches the second scene's cell 4.
+    assert not occupied_targets(costs, occupancy, 1.0)[1][1].any()
+    assert occupied_targets(costs, occupancy, 2.5)[1][1, 1, 2]
 
 
 def test_checkpoint_round_trip_and_resume_equals_an_uninterrupted_run(tmp_path):
@@ -243,6 +280,20 @@ def test_checkpoint_round_trip_and_resume_equals_an_uninterrupted_run(tmp_path):
     net, _ = network_from_checkpoint(load_checkpoint(path), 16)
     with torch.no_grad():
         assert torch.equal(net(first.val.inputs), first.net.eval()(first.val.inputs))
+
+
+def test_a_checkpoint_from_before_a_later_setting_resumes_as_it_was_trained():
+    """A checkpoint without occupied_above was trained without it: 0, not today's default."""
+    data = small_dataset()
+    old = TrainConfig(width=8, inner_steps=2, seed=4, occupied_above=0.0)
+    trainer = LearchTrainer(data, old)
+    trainer.run(1)
+    state = trainer.state()
+    del state['config']['occupied_above']
+    assert TrainConfig.from_dict(state['config']) == old
+    LearchTrainer(data, old).load_state(state)
+    with pytest.raises(CheckpointError, match='occupied_above'):
+        LearchTrainer(data, replace(old, occupied_above=2.0)).load_state(state)
 
 
 def test_a_run_takes_new_optimisation_settings_but_never_a_new_network(tmp_path):

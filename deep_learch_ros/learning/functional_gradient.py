@@ -8,6 +8,9 @@ integrals). A step of size ``eta`` gives the regression target
 ``c(x) + eta * (len_plan(x) - len_demo(x))``: up where the planner went, down
 where the expert went, summed over a scene's paths (a cell on both gets the
 difference). The data set D of eq. 5 is every cell some path touched.
+
+Plans made with the occupied cells lethal never enter one, so that gradient never
+prices a known obstacle; :func:`occupied_targets` adds the cells that need it.
 """
 
 import numpy as np
@@ -15,6 +18,7 @@ from scipy.ndimage import distance_transform_edt
 
 from ..planning import cell_lengths
 from ..planning.geometry import signed_cell_lengths
+from ..worlds.occupancy import OCCUPIED
 
 
 def margin_map(path: np.ndarray, shape, scale: float, sigma: float) -> np.ndarray:
@@ -70,3 +74,25 @@ def regression_targets(costs: np.ndarray, demo_points, demo_offsets, plan_points
         targets = np.maximum(costs + eta * lengths, floor)
     # Lethal (inf) cells are never touched by a path; give them a finite 0.
     return np.where(touched, targets, 0.0).astype(np.float32), touched
+
+
+def occupied_targets(costs: np.ndarray, occupancy: np.ndarray, above: float,
+                     exponentiated: bool = False):
+    """
+    Return (targets float32 [N, H, W], mask bool [N, H, W]) raising known obstacles.
+
+    ``costs`` [N, H, W] the network's costs as learned (nothing lethal),
+    ``occupancy`` [N, H, W] the scenes' grids. An occupied cell whose cost is below
+    ``above`` times the largest cost of its scene's other cells gets that as its
+    target (its log with ``exponentiated``); the others, and every cell already
+    above it, have none. A one-sided pull: once the obstacles cost more than the
+    scene's free space, nothing of it reaches the regression.
+    """
+    occupied = np.asarray(occupancy) == OCCUPIED
+    costs = np.asarray(costs, dtype=np.float64)
+    top = np.where(occupied, -np.inf, costs).max(axis=(1, 2), keepdims=True)
+    # A scene with no cell but obstacles has nothing to be above.
+    need = above * np.where(np.isfinite(top), top, 0.0)
+    mask = occupied & (costs < need)
+    target = np.log(np.maximum(need, np.finfo(np.float64).tiny)) if exponentiated else need
+    return np.where(mask, target, 0.0).astype(np.float32), mask

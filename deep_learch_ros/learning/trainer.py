@@ -7,7 +7,9 @@ One LEARCH iteration t:
 2. for every training demonstration d, the loss-augmented Field D* plan on
    ``max(c - l_d, augmented_floor)`` from its start to its goal (one batch, all cores);
 3. functional-gradient targets ``c + eta_t (len_plan - len_demo)`` on the cells
-   some path touched (:mod:`.functional_gradient`);
+   some path touched (:mod:`.functional_gradient`); with lethal occupied cells,
+   also each occupied cell learned below ``occupied_above`` times its scene's
+   costliest free cell gets that as its target;
 4. the projection: ``inner_steps`` (K) Adam steps on batches of ``batch_scenes``
    scenes, minimising the masked squared error plus
    ``proximal/2 |w - w_t|^2 + weight_decay/2 |w|^2``, warm-started from ``w_t``.
@@ -32,7 +34,8 @@ from .augmentation import grid_symmetry, N_SYMMETRIES
 from .checkpoint import CheckpointError
 from .costmaps import planning_costs
 from .encoding import CHANNELS, encode_occupancy
-from .functional_gradient import augmented_costs, margin_map, regression_targets
+from .functional_gradient import (augmented_costs, margin_map, occupied_targets,
+                                  regression_targets)
 from .metrics import demo_lengths, evaluate
 from .networks import build_network, NETWORKS, PADDINGS, UPSAMPLING
 from ..planning import plan_many
@@ -49,6 +52,10 @@ def _setting(default, help_text: str):
 #: from one iteration to the next: see :meth:`LearchTrainer.set_config`).
 NETWORK_SETTINGS = ('model', 'width', 'upsample', 'padding', 'dilated', 'exponentiated',
                     'cost_floor', 'seed')
+
+#: Settings added after checkpoints were first written, each with the value that
+#: reproduces the runs made before it: a checkpoint without one was trained so.
+LATER_SETTINGS = {'occupied_above': 0.0}
 
 
 @dataclass(frozen=True)
@@ -88,6 +95,11 @@ class TrainConfig:
     lethal_occupied: bool = _setting(True, 'plan with the occupied cells lethal, in training '
                                      "and evaluation alike (off: the paper's all-learned "
                                      'setting)')
+    occupied_above: float = _setting(2.0, 'with lethal_occupied: each occupied cell learned '
+                                     'below this many times the costliest free cell of its '
+                                     'scene is regressed up to that, so the network prices the '
+                                     'obstacles that lethal planning never teaches it (plans on '
+                                     'the cost as learned then go round them); 0: off')
     average: float = _setting(0.0, 'decay of a moving average of the weights over iterations, '
                               'the network evaluated, published and checkpointed as the '
                               "result (training goes on from the last iteration's); 0: the "
@@ -106,7 +118,7 @@ class TrainConfig:
                      'augmented_floor'):
             if not getattr(self, name) > 0:
                 problems.append(f'{name} must be positive')
-        for name in ('proximal', 'weight_decay', 'margin_scale'):
+        for name in ('proximal', 'weight_decay', 'margin_scale', 'occupied_above'):
             if not getattr(self, name) >= 0:
                 problems.append(f'{name} must be non-negative')
         if not 0 <= self.average < 1:
@@ -138,12 +150,12 @@ class TrainConfig:
 
     @classmethod
     def from_dict(cls, values: dict) -> 'TrainConfig':
-        """Build a config from a dict, refusing unknown keys."""
+        """Build a config from a dict, refusing unknown keys; a missing later one is as before it."""
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(values) - known)
         if unknown:
             raise ValueError(f'unknown training settings: {", ".join(unknown)}')
-        return cls(**values)
+        return cls(**{**LATER_SETTINGS, **values})
 
     def network_settings(self) -> dict:
         """Return the settings that make the network (:data:`NETWORK_SETTINGS`)."""
@@ -393,11 +405,14 @@ class LearchTrainer:
         ``max(c - l_d, augmented_floor)``; occupied cells lethal when the
         configuration says so.
         """
+        # The loss-augmented plans of the network being trained (not of an average).
+        return self._loss_augmented_plans(predict_costs(self.net, self.train.inputs))
+
+    def _loss_augmented_plans(self, learned: np.ndarray):
+        """:meth:`loss_augmented_plans` for the network's costs ``learned`` [N, H, W]."""
         cfg = self.config
         data = self.train.data
-        # The loss-augmented plans of the network being trained (not of an average).
-        costs = planning_costs(predict_costs(self.net, self.train.inputs), data.occupancy,
-                               cfg.lethal_occupied)
+        costs = planning_costs(learned, data.occupancy, cfg.lethal_occupied)
         aug = augmented_costs(costs, self.train.margins, data.demo_scene, cfg.augmented_floor)
         return costs, self.planner(aug, self.train.starts, self.train.goals)
 
@@ -410,7 +425,8 @@ class LearchTrainer:
         cfg = self.config
         data = self.train.data
         t0 = time.perf_counter()
-        costs, plans = self.loss_augmented_plans()
+        learned = predict_costs(self.net, self.train.inputs)
+        costs, plans = self._loss_augmented_plans(learned)
         t1 = time.perf_counter()
         demo_costs = path_costs(costs, data.demo_points, data.demo_offsets, data.demo_scene)
         train_loss = float(np.mean((demo_costs - plans.costs) / self.train.lengths))
@@ -418,6 +434,12 @@ class LearchTrainer:
                                            plans.points, plans.offsets, data.demo_scene,
                                            cfg.eta_at(self.iteration), cfg.cost_floor,
                                            cfg.exponentiated)
+        if cfg.lethal_occupied and cfg.occupied_above > 0:
+            # No path enters a lethal cell, so these never overlap the paths' cells.
+            extra, raise_ = occupied_targets(learned, data.occupancy, cfg.occupied_above,
+                                             cfg.exponentiated)
+            targets = np.where(raise_, extra, targets)
+            mask = mask | raise_
         t2 = time.perf_counter()
         if cfg.reset_each_iteration:
             torch.manual_seed(cfg.seed + 1 + self.iteration)
@@ -464,7 +486,7 @@ class LearchTrainer:
         (:data:`NETWORK_SETTINGS`), and training goes on with this trainer's others
         (the learner node, whose settings may change while it runs).
         """
-        theirs, ours = state['config'], asdict(self.config)
+        theirs, ours = {**LATER_SETTINGS, **state['config']}, asdict(self.config)
         keys = set(theirs) | set(ours) if same_run else NETWORK_SETTINGS
         diff = sorted(k for k in keys if theirs.get(k) != ours.get(k))
         if diff:
