@@ -150,7 +150,7 @@ class TrainConfig:
 
     @classmethod
     def from_dict(cls, values: dict) -> 'TrainConfig':
-        """Build a config from a dict, refusing unknown keys; a missing later one is as before it."""
+        """Build a config from a dict, refusing unknown keys; a missing later one as before it."""
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(values) - known)
         if unknown:
