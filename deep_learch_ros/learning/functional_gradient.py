@@ -84,10 +84,9 @@ def occupied_targets(costs: np.ndarray, occupancy: np.ndarray, above: float,
     ``costs`` [N, H, W] the network's costs as learned (nothing lethal),
     ``occupancy`` [N, H, W] the scenes' grids. An occupied cell whose cost is below
     ``above`` times the largest cost of its scene's cells that are not occupied (free
-    or unknown) gets that as its target (its log with ``exponentiated``); the others,
-    and every cell already
-    above it, have none. A one-sided pull: once the obstacles cost more than the
-    scene's free space, nothing of it reaches the regression.
+    or unknown) gets that as its target (its log with ``exponentiated``); every other
+    cell has none. A one-sided pull: once the obstacles cost more than the scene's
+    free space, nothing of it reaches the regression.
     """
     occupied = np.asarray(occupancy) == OCCUPIED
     costs = np.asarray(costs, dtype=np.float64)

@@ -397,21 +397,20 @@ class LearchTrainer:
         self.history.append(row)
         return row
 
-    def loss_augmented_plans(self):
+    def loss_augmented_plans(self, learned: np.ndarray = None):
         """
         Return (costs [N, H, W] as planned on, the loss-augmented plans) of eq. 2.
 
         One plan per training demonstration, from its start to its goal, on
         ``max(c - l_d, augmented_floor)``; occupied cells lethal when the
-        configuration says so.
+        configuration says so. ``learned`` [N, H, W]: the network's costs of the
+        training scenes, if the caller has them already.
         """
-        # The loss-augmented plans of the network being trained (not of an average).
-        return self._loss_augmented_plans(predict_costs(self.net, self.train.inputs))
-
-    def _loss_augmented_plans(self, learned: np.ndarray):
-        """:meth:`loss_augmented_plans` for the network's costs ``learned`` [N, H, W]."""
         cfg = self.config
         data = self.train.data
+        if learned is None:
+            # The loss-augmented plans of the network being trained (not of an average).
+            learned = predict_costs(self.net, self.train.inputs)
         costs = planning_costs(learned, data.occupancy, cfg.lethal_occupied)
         aug = augmented_costs(costs, self.train.margins, data.demo_scene, cfg.augmented_floor)
         return costs, self.planner(aug, self.train.starts, self.train.goals)
@@ -426,7 +425,7 @@ class LearchTrainer:
         data = self.train.data
         t0 = time.perf_counter()
         learned = predict_costs(self.net, self.train.inputs)
-        costs, plans = self._loss_augmented_plans(learned)
+        costs, plans = self.loss_augmented_plans(learned)
         t1 = time.perf_counter()
         demo_costs = path_costs(costs, data.demo_points, data.demo_offsets, data.demo_scene)
         train_loss = float(np.mean((demo_costs - plans.costs) / self.train.lengths))
@@ -439,7 +438,7 @@ class LearchTrainer:
             extra, raise_ = occupied_targets(learned, data.occupancy, cfg.occupied_above,
                                              cfg.exponentiated)
             targets = np.where(raise_, extra, targets)
-            mask = mask | raise_
+            mask |= raise_
         t2 = time.perf_counter()
         if cfg.reset_each_iteration:
             torch.manual_seed(cfg.seed + 1 + self.iteration)
