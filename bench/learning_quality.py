@@ -10,8 +10,11 @@ trainer's seeded 0.2 validation split held out (800 scenes: the issue's 640
 training scenes), ``--iterations`` LEARCH iterations of the package's default
 :class:`TrainConfig` with the ``--set`` overrides. Reported on the held-out scenes,
 beside reference rows measured on the same scenes: the true cost (the ceiling),
-a constant cost with the occupied cells lethal (no learning, the floor) and, on
-the lidar set, the true cost's formula on the seen obstacles (``sensor``). The
+a constant cost with the occupied cells lethal (no learning, the floor), on
+the lidar set the true cost's formula on the seen obstacles (``sensor``), and
+the rank correlation the truth would score with its ties broken (``true (ties
+broken)``: the best any cost that never ties can reach; far from obstacles the
+true cost is one tied constant). The
 learned row is also evaluated in the paper's all-learned setting (nothing lethal:
 ``learned (all learned)``). Metrics: ``val_loss`` (the paper's LEARCH loss, always
 with the margin a = 1, s = 2 cells, whatever the training margin),
@@ -38,7 +41,7 @@ from common import default_out, write_report  # noqa: E402
 
 from deep_learch_ros.learning.costmaps import reference_costs  # noqa: E402
 from deep_learch_ros.learning.functional_gradient import margin_maps  # noqa: E402
-from deep_learch_ros.learning.metrics import evaluate  # noqa: E402
+from deep_learch_ros.learning.metrics import evaluate, untied_rank_ceilings  # noqa: E402
 from deep_learch_ros.learning.quality import ahead_behind_share  # noqa: E402
 from deep_learch_ros.learning.trainer import (LearchTrainer, predict_costs,  # noqa: E402
                                               TrainConfig)
@@ -102,6 +105,8 @@ def rows_for(trainer, kind) -> dict:
     for name in refs:
         rows[name] = evaluate(reference_costs(name, val.data), margins, val.data,
                               cfg.augmented_floor, True)
+    # The ceiling of the rank correlation for a cost whose values never tie.
+    rows['true (ties broken)'] = {'rank_correlation': untied_rank_ceilings(val.data.true_cost)}
     if kind == 'moving_object':
         rows['learned']['ahead_gt_behind'] = ahead_behind_share(learned, val.data)
         rows['true']['ahead_gt_behind'] = ahead_behind_share(val.data.true_cost, val.data)

@@ -2,6 +2,7 @@
 What pricing the unknown cells can buy on the lidar set's success rate, without learning.
 
 Usage: python bench/lidar_unknown.py [--scenes 800] [--seed 0] [--penalties 0,0.5,1,2,4,8,16]
+                                     [--bands 1.5,2.5,3.5,5]
 
 The quality benchmark's lidar data (``--scenes`` scenes of seed ``seed + 1000``, the
 trainer's seeded 0.2 split held out), planned on two hand-made costs plus ``p`` on
@@ -9,6 +10,12 @@ every unknown cell: the true cost's formula on the seen obstacles (``sensor``) a
 cost 1 (``constant``), occupied cells lethal. Prints the share of unknown cells and of
 demonstrations that start in one, then success, true-cost ratio and rank correlation
 for each ``p``: how far a cost that prices what it cannot see gets towards the goal.
+Then the share of unknown cells that hide an obstacle, how many of those lie within
+``r`` cells of a seen obstacle (``--bands``), and the sensor cost with the unknown cells
+of that band priced ``FORBIDDING`` (all but lethal: a demonstration may start in
+one), alone and with ``p`` = 4 on the other unknown cells: whether
+pricing the cells beside what was seen (where a partly seen obstacle goes on) buys
+more than a flat price.
 """
 
 import argparse
@@ -22,9 +29,13 @@ from deep_learch_ros.learning.functional_gradient import margin_maps  # noqa: E4
 from deep_learch_ros.learning.metrics import evaluate  # noqa: E402
 from deep_learch_ros.learning.trainer import TrainConfig  # noqa: E402
 from deep_learch_ros.worlds.dataset import split_scenes  # noqa: E402
-from deep_learch_ros.worlds.occupancy import UNKNOWN  # noqa: E402
+from deep_learch_ros.worlds.occupancy import OCCUPIED, UNKNOWN  # noqa: E402
 from learning_quality import quality_data, YARDSTICK_MARGIN  # noqa: E402
 import numpy as np  # noqa: E402
+from scipy.ndimage import distance_transform_edt  # noqa: E402
+
+#: The price of a band cell: no plan crosses one where it can go round.
+FORBIDDING = 1e6
 
 
 def main(argv=None):
@@ -32,6 +43,7 @@ def main(argv=None):
     parser.add_argument('--scenes', type=int, default=800)
     parser.add_argument('--seed', type=int, default=0)
     parser.add_argument('--penalties', default='0,0.5,1,2,4,8,16')
+    parser.add_argument('--bands', default='1.5,2.5,3.5,5')
     args = parser.parse_args(argv)
     data = quality_data('lidar', args.scenes, args.seed)
     val = data.subset(split_scenes(data.n_scenes, TrainConfig().validation_fraction,
@@ -53,6 +65,21 @@ def main(argv=None):
             m = evaluate(base + p * unknown, margins, val, 0.05, True)
             print(f'| {name} | {p:g} | {m["success_rate"]:.3f} | {m["cost_ratio"]:.3f} | '
                   f'{m["rank_correlation"]:.3f} |', flush=True)
+    hidden = unknown & ~np.isfinite(val.true_cost)
+    seen_distance = np.stack([distance_transform_edt(o != OCCUPIED) for o in val.occupancy])
+    print(f'\nunknown cells hiding an obstacle: {hidden.sum() / unknown.sum():.3f}')
+    print('| band r (cells from a seen obstacle) | hidden obstacle cells in it | p elsewhere '
+          '| success | true-cost ratio | rank corr. |')
+    print('|---|---|---|---|---|---|')
+    sensor = reference_costs('sensor', val)
+    for r in (float(x) for x in args.bands.split(',')):
+        band = unknown & (seen_distance <= r)
+        caught = (hidden & band).sum() / hidden.sum()
+        for p in (0.0, 4.0):
+            m = evaluate(np.where(band, FORBIDDING, sensor + p * unknown), margins, val, 0.05,
+                         True)
+            print(f'| {r:g} | {caught:.3f} | {p:g} | {m["success_rate"]:.3f} | '
+                  f'{m["cost_ratio"]:.3f} | {m["rank_correlation"]:.3f} |', flush=True)
 
 
 if __name__ == '__main__':

@@ -11,8 +11,12 @@ the free cells); the same over the halo alone (free cells whose true cost is abo
 free space's); the share of far-field cells (true cost at its least: all tied); the
 metric with the learned far field set to its median; the share of halo cells learned
 below the least learned cost of the deep far field (more than 7 cells from an
-obstacle): the valley; and the mean learned cost of the near far field (within 7
-cells) over the deep far field's.
+obstacle): the valley; the mean learned cost of the near far field (within 7
+cells) over the deep far field's; the share of the far field learned at its most
+common value exactly (tied); and two ceilings of the metric on the same scenes: any
+cost whose values never tie (``untied_ceiling``), and the truth with its far field
+tied only where ``conv_only``'s 13x13 field sees nothing but free space
+(``field_ceiling``: where such a network's output is one value).
 """
 
 import argparse
@@ -22,18 +26,23 @@ import sys
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), '..'))
 
-from deep_learch_ros.learning.metrics import rank_correlation  # noqa: E402
+from deep_learch_ros.learning.metrics import rank_correlation, untied_rank_ceiling  # noqa: E402
 from deep_learch_ros.learning.trainer import TrainConfig  # noqa: E402
-from deep_learch_ros.worlds.occupancy import OCCUPIED  # noqa: E402
+from deep_learch_ros.worlds.occupancy import FREE, OCCUPIED  # noqa: E402
 from learning_quality import add_run_arguments, parse_overrides, quality_trainer  # noqa: E402
 import numpy as np  # noqa: E402
-from scipy.ndimage import distance_transform_edt  # noqa: E402
+from scipy.ndimage import distance_transform_edt, maximum_filter  # noqa: E402
+
+#: conv_only's six 3x3 layers: a cell sees 6 cells each way.
+FIELD_RADIUS = 6
 
 
 def rank_parts(costs: np.ndarray, dataset) -> dict:
     """Return the parts of the rank correlation of ``costs`` [N, H, W] (see the module)."""
     parts = {'metric': [], 'halo_only': [], 'far_share': [], 'far_flattened': [],
-             'halo_below_far': [], 'near_far_over_deep_far': []}
+             'halo_below_far': [], 'near_far_over_deep_far': [], 'far_tied_share': [],
+             'untied_ceiling': [], 'field_ceiling': []}
+    rng = np.random.default_rng(0)
     for s in range(dataset.n_scenes):
         true = dataset.true_cost[s].astype(np.float64)
         free = np.isfinite(true) & (dataset.occupancy[s] != OCCUPIED)
@@ -46,6 +55,13 @@ def rank_parts(costs: np.ndarray, dataset) -> dict:
         parts['far_share'].append(far.sum() / free.sum())
         flat = np.where(far, np.median(c[far]), c)
         parts['far_flattened'].append(rank_correlation(flat[free], true[free]))
+        values, counts = np.unique(c[far], return_counts=True)
+        parts['far_tied_share'].append(counts.max() / far.sum())
+        parts['untied_ceiling'].append(untied_rank_ceiling(true[free]))
+        # Exact ties where a 13x13 field (conv_only's) sees nothing but free space.
+        sees = maximum_filter(dataset.occupancy[s] != FREE, size=2 * FIELD_RADIUS + 1)
+        broken = true + np.where(far & sees, rng.uniform(0.0, 1e-9, true.shape), 0.0)
+        parts['field_ceiling'].append(rank_correlation(broken[free], true[free]))
         distance = distance_transform_edt(dataset.occupancy[s] != OCCUPIED)
         near, deep = far & (distance <= 7), far & (distance > 7)
         if halo.any() and deep.any():

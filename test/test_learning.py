@@ -283,17 +283,41 @@ def test_checkpoint_round_trip_and_resume_equals_an_uninterrupted_run(tmp_path):
 
 
 def test_a_checkpoint_from_before_a_later_setting_resumes_as_it_was_trained():
-    """A checkpoint without occupied_above was trained without it: 0, not today's default."""
+    """A checkpoint without occupied_above or layers was trained with 0 and 6 layers."""
     data = small_dataset()
-    old = TrainConfig(width=8, inner_steps=2, seed=4, occupied_above=0.0)
+    old = TrainConfig(width=8, inner_steps=2, seed=4, occupied_above=0.0, layers=6)
     trainer = LearchTrainer(data, old)
     trainer.run(1)
     state = trainer.state()
-    del state['config']['occupied_above']
+    del state['config']['occupied_above'], state['config']['layers']
     assert TrainConfig.from_dict(state['config']) == old
     LearchTrainer(data, old).load_state(state)
     with pytest.raises(CheckpointError, match='occupied_above'):
         LearchTrainer(data, replace(old, occupied_above=2.0)).load_state(state)
+    with pytest.raises(CheckpointError, match='layers'):
+        LearchTrainer(data, replace(old, layers=5)).load_state(state)
+
+
+@pytest.mark.parametrize('layers', [2, 4, 5, 6])
+def test_conv_only_sees_exactly_layers_cells_each_way(layers):
+    """Changing one input cell changes the outputs within ``layers`` cells of it, no others."""
+    torch.manual_seed(layers)
+    net = build_network('conv_only', 3, 32, width=4, head='exp', layers=layers).eval()
+    x = torch.rand(1, 3, 32, 32)
+    poked = x.clone()
+    poked[0, :, 15, 12] += 1.0
+    with torch.no_grad():
+        changed = (net(poked) != net(x))[0].numpy()
+    rows, cols = np.nonzero(changed)
+    assert (rows.min(), rows.max(), cols.min(), cols.max()) == \
+        (15 - layers, 15 + layers, 12 - layers, 12 + layers)
+
+
+def test_conv_only_layers_are_checked():
+    with pytest.raises(ValueError, match='layers must be at least 2'):
+        TrainConfig(layers=1)
+    with pytest.raises(ValueError, match='dilated conv_only has 6 layers'):
+        TrainConfig(layers=5, dilated=True)
 
 
 def test_a_run_takes_new_optimisation_settings_but_never_a_new_network(tmp_path):

@@ -1,9 +1,12 @@
 """Learned-cost quality: symmetries, lethal occupied cells, scale-free loss, references."""
 
+import itertools
+
 from deep_learch_ros.learning.augmentation import grid_symmetry, N_SYMMETRIES
 from deep_learch_ros.learning.costmaps import reference_costs
 from deep_learch_ros.learning.functional_gradient import margin_maps, regression_targets
-from deep_learch_ros.learning.metrics import evaluate
+from deep_learch_ros.learning.metrics import (evaluate, rank_correlation, untied_rank_ceiling,
+                                              untied_rank_ceilings)
 from deep_learch_ros.learning.trainer import LearchTrainer, TrainConfig
 from deep_learch_ros.planning import plan_many
 from deep_learch_ros.planning.geometry import path_costs
@@ -109,6 +112,26 @@ def test_reference_rows_are_what_a_direct_computation_gives():
     assert row['rank_correlation'] == 0.0
     # All obstacles are seen in a fully observable scene: the sensor cost is the truth.
     np.testing.assert_allclose(reference_costs('sensor', data), data.true_cost, rtol=1e-6)
+
+
+def test_the_untied_rank_ceiling_is_the_best_any_untied_order_scores():
+    rng = np.random.default_rng(3)
+    # Brute force over every order of 7 cells with two tied groups (4 and 2 cells).
+    truth = np.array([1.0, 1.0, 1.0, 1.0, 2.5, 2.5, 4.0])
+    scores = [rank_correlation(np.array(p), truth) for p in itertools.permutations(range(7))]
+    assert max(scores) == pytest.approx(untied_rank_ceiling(truth), rel=1e-12)
+    assert untied_rank_ceiling(truth) < 1.0
+    assert untied_rank_ceiling(np.arange(7.0)) == pytest.approx(1.0)
+    # A true cost with a tied far field: every way of breaking its ties scores the same.
+    data = small(n=4)
+    for t in data.true_cost:
+        free = t[np.isfinite(t)].astype(np.float64)
+        ceiling = untied_rank_ceiling(free)
+        for _ in range(3):
+            broken = free + rng.uniform(0.0, 1e-9, free.shape)
+            assert rank_correlation(broken, free) == pytest.approx(ceiling, rel=1e-12)
+    assert untied_rank_ceilings(data.true_cost) == pytest.approx(np.mean(
+        [untied_rank_ceiling(t[np.isfinite(t)]) for t in data.true_cost]))
 
 
 def test_the_sensor_reference_is_the_chomp_formula_on_the_seen_obstacles():

@@ -33,20 +33,49 @@ def path_distances(a: np.ndarray, b: np.ndarray) -> tuple:
     return 0.5 * (ab.mean() + ba.mean()), max(ab.max(), ba.max())
 
 
+def average_ranks(x: np.ndarray) -> np.ndarray:
+    """Return the ranks [n] (from 0) of the values ``x`` [n], ties given their average rank."""
+    order = np.argsort(x, kind='stable')
+    r = np.empty(len(x))
+    r[order] = np.arange(len(x))
+    _, inverse, counts = np.unique(x, return_inverse=True, return_counts=True)
+    sums = np.bincount(inverse, r)
+    return sums[inverse] / counts[inverse]
+
+
 def rank_correlation(a: np.ndarray, b: np.ndarray) -> float:
     """Return Spearman's rank correlation of two equal-size arrays (average ranks for ties)."""
-    def ranks(x):
-        order = np.argsort(x, kind='stable')
-        r = np.empty(len(x))
-        r[order] = np.arange(len(x))
-        # Average the ranks of ties.
-        _, inverse, counts = np.unique(x, return_inverse=True, return_counts=True)
-        sums = np.bincount(inverse, r)
-        return sums[inverse] / counts[inverse]
-    ra, rb = ranks(np.ravel(a)), ranks(np.ravel(b))
+    ra, rb = average_ranks(np.ravel(a)), average_ranks(np.ravel(b))
     if ra.std() == 0 or rb.std() == 0:
         return 0.0
     return float(np.corrcoef(ra, rb)[0, 1])
+
+
+def untied_rank_ceiling(truth: np.ndarray) -> float:
+    """
+    Return the best rank correlation with ``truth`` [n] of values that never tie.
+
+    A cost that orders the cells as ``truth`` does but breaks its ties (the
+    free space far from obstacles, where the true cost is one constant) has
+    ranks ``r`` that differ from the truth's average ranks ``t`` only within
+    each tied group, where they sum to nought; so ``cov(r, t) = var(t)`` and
+    the correlation is ``sqrt(var(t) / var(r))``, ``var(r) = (n^2 - 1) / 12``,
+    however the ties are broken. Any other untied order scores at most this.
+    """
+    n = len(truth)
+    if n < 2:
+        return 0.0
+    return float(np.sqrt(average_ranks(np.ravel(truth)).var() / ((n * n - 1) / 12.0)))
+
+
+def untied_rank_ceilings(true_cost: np.ndarray) -> float:
+    """
+    Return the mean over scenes of :func:`untied_rank_ceiling` on each scene's free cells.
+
+    ``true_cost`` [N, H, W], ``inf`` on obstacles: the same cells
+    :func:`evaluate`'s ``rank_correlation`` averages over.
+    """
+    return float(np.mean([untied_rank_ceiling(t[np.isfinite(t)]) for t in true_cost]))
 
 
 def demo_lengths(points: np.ndarray, offsets: np.ndarray) -> np.ndarray:

@@ -6,10 +6,10 @@ Each maps an encoded occupancy grid [B, C, H, W] to a positive cost per cell
 layer's output ``z`` becomes ``softplus(z) + floor``, a cost never below
 ``floor`` (so loss-augmented costs stay plannable).
 
-* ``conv_only``: six 3x3 convolutions at full resolution; with ``dilated``
-  their dilations are :data:`DILATIONS`, a receptive field of 37 cells
-  instead of 13 (the cost ahead of a moving object reaches 0.35 of the grid
-  past it).
+* ``conv_only``: ``layers`` 3x3 convolutions at full resolution (the paper's
+  six: a receptive field of 13 cells, ``2 layers + 1``); with ``dilated``
+  the six's dilations are :data:`DILATIONS`, a receptive field of 37 cells
+  (the cost ahead of a moving object reaches 0.35 of the grid past it).
 * ``conv_deconv``: four 3x3 convolutions, each followed by 2x max-pooling; a
   1x1 convolution at the bottleneck; four 2x upsampling stages back up.
   The grid side must be divisible by 16.
@@ -118,18 +118,22 @@ class CostNetwork(nn.Module):
 
 
 class ConvOnly(CostNetwork):
-    """Six 3x3 convolutions, resolution constant."""
+    """``layers`` 3x3 convolutions (six in the paper), resolution constant."""
 
     def __init__(self, in_channels: int, width: int = 32, floor: float = 0.05,
-                 head: str = 'softplus', dilated: bool = False):
+                 head: str = 'softplus', dilated: bool = False, layers: int = 6):
         super().__init__(floor, head)
-        dil = DILATIONS if dilated else (1,) * 6
-        layers = [_block(Conv2d(in_channels, width, 3, padding=dil[0], dilation=dil[0]),
-                         width)]
-        layers += [_block(Conv2d(width, width, 3, padding=d, dilation=d), width)
-                   for d in dil[1:5]]
-        layers += [Conv2d(width, 1, 3, padding=dil[5], dilation=dil[5])]
-        self.net = nn.Sequential(*layers)
+        if dilated and layers != len(DILATIONS):
+            raise ValueError(f'dilated conv_only has {len(DILATIONS)} layers, got {layers}')
+        if layers < 2:
+            raise ValueError(f'conv_only needs at least 2 layers, got {layers}')
+        dil = DILATIONS if dilated else (1,) * layers
+        convs = [_block(Conv2d(in_channels, width, 3, padding=dil[0], dilation=dil[0]),
+                        width)]
+        convs += [_block(Conv2d(width, width, 3, padding=d, dilation=d), width)
+                  for d in dil[1:-1]]
+        convs += [Conv2d(width, 1, 3, padding=dil[-1], dilation=dil[-1])]
+        self.net = nn.Sequential(*convs)
 
     def body(self, x):
         return self.net(x)
@@ -198,18 +202,19 @@ class ConvDeconvLinear(CostNetwork):
 
 def build_network(name: str, in_channels: int, size: int, width: int = 32,
                   floor: float = 0.05, head: str = 'softplus', upsample: str = 'resize',
-                  dilated: bool = False, padding: str = 'replicate') -> CostNetwork:
+                  dilated: bool = False, padding: str = 'replicate',
+                  layers: int = 6) -> CostNetwork:
     """
     Build network ``name`` (one of :data:`NETWORKS`) for size x size grids.
 
-    ``upsample`` applies to the two encoder-decoders, ``dilated`` to
-    ``conv_only``, ``padding`` (one of :data:`PADDINGS`) to every convolution
+    ``upsample`` applies to the two encoder-decoders, ``dilated`` and
+    ``layers`` to ``conv_only``, ``padding`` (one of :data:`PADDINGS`) to every convolution
     that pads.
     """
     if padding not in PADDINGS:
         raise ValueError(f'padding must be one of {", ".join(PADDINGS)}, got {padding!r}')
     if name == 'conv_only':
-        net = ConvOnly(in_channels, width, floor, head, dilated)
+        net = ConvOnly(in_channels, width, floor, head, dilated, layers)
     elif name == 'conv_deconv':
         net = ConvDeconv(in_channels, width, floor, head, upsample)
     elif name == 'conv_deconv_linear':

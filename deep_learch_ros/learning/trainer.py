@@ -37,7 +37,7 @@ from .encoding import CHANNELS, encode_occupancy
 from .functional_gradient import (augmented_costs, margin_map, occupied_targets,
                                   regression_targets)
 from .metrics import demo_lengths, evaluate
-from .networks import build_network, NETWORKS, PADDINGS, UPSAMPLING
+from .networks import build_network, DILATIONS, NETWORKS, PADDINGS, UPSAMPLING
 from ..planning import plan_many
 from ..planning.geometry import path_costs
 from ..worlds.dataset import split_scenes
@@ -50,12 +50,12 @@ def _setting(default, help_text: str):
 
 #: The settings that make the network: a run cannot change them (the others it can,
 #: from one iteration to the next: see :meth:`LearchTrainer.set_config`).
-NETWORK_SETTINGS = ('model', 'width', 'upsample', 'padding', 'dilated', 'exponentiated',
-                    'cost_floor', 'seed')
+NETWORK_SETTINGS = ('model', 'width', 'upsample', 'padding', 'dilated', 'layers',
+                    'exponentiated', 'cost_floor', 'seed')
 
 #: Settings added after checkpoints were first written, each with the value that
 #: reproduces the runs made before it: a checkpoint without one was trained so.
-LATER_SETTINGS = {'occupied_above': 0.0}
+LATER_SETTINGS = {'occupied_above': 0.0, 'layers': 6}
 
 
 @dataclass(frozen=True)
@@ -71,6 +71,8 @@ class TrainConfig:
                             "(PyTorch's default, which frames the map's edge)")
     dilated: bool = _setting(False, 'conv_only with dilated convolutions (receptive field 37 '
                              'cells, not 13)')
+    layers: int = _setting(6, "conv_only's 3x3 convolutions (receptive field 2 layers + 1 "
+                           'cells; the paper: 6)')
     inner_steps: int = _setting(500, 'K, CNN training steps per LEARCH iteration')
     batch_scenes: int = _setting(32, 'scenes per projection batch')
     learning_rate: float = _setting(1e-3, "Adam's step size")
@@ -123,6 +125,10 @@ class TrainConfig:
                 problems.append(f'{name} must be non-negative')
         if not 0 <= self.average < 1:
             problems.append('average must lie in [0, 1)')
+        if self.layers < 2:
+            problems.append('layers must be at least 2')
+        if self.dilated and self.layers != len(DILATIONS):
+            problems.append(f'dilated conv_only has {len(DILATIONS)} layers, not {self.layers}')
         if self.padding not in PADDINGS:
             problems.append(f'padding must be one of {", ".join(PADDINGS)}')
         if self.upsample not in UPSAMPLING:
@@ -552,7 +558,7 @@ def network_for(config: TrainConfig, size: int):
     return build_network(config.model, len(CHANNELS), size, config.width, config.cost_floor,
                          head='exp' if config.exponentiated else 'softplus',
                          upsample=config.upsample, dilated=config.dilated,
-                         padding=config.padding)
+                         layers=config.layers, padding=config.padding)
 
 
 def network_from_checkpoint(state: dict, size: int, device: str = 'cpu'):
