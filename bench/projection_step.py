@@ -3,7 +3,7 @@ The projection's Adam step against a bare PyTorch training step of the same netw
 
 Usage: python bench/projection_step.py [--steps 200] [--repeats 5] [--width 16]
                                        [--threads 1] [--size 32] [--networks NAME,...]
-                                       [--no-compile]
+                                       [--layers 4] [--no-compile]
                                        [--out bench/results/projection_step.json]
 
 For each network, on 32x32 (``--size``) fully observable scenes with a batch of 32
@@ -71,6 +71,8 @@ def main(argv=None):
     parser.add_argument('--threads', type=int, default=1)
     parser.add_argument('--size', type=int, default=32, help='grid side, cells')
     parser.add_argument('--networks', default=','.join(NETWORKS))
+    parser.add_argument('--layers', type=int, default=TrainConfig().layers,
+                        help="conv_only's layers")
     parser.add_argument('--no-compile', dest='compile', action='store_false',
                         help='eager steps only')
     parser.add_argument('--out', default=default_out('projection_step'))
@@ -81,7 +83,7 @@ def main(argv=None):
     rows = []
     for name in args.networks.split(','):
         trainer = LearchTrainer(data, TrainConfig(model=name, width=args.width,
-                                                  inner_steps=args.steps))
+                                                  inner_steps=args.steps, layers=args.layers))
         costs, plans = trainer.loss_augmented_plans()
         rng = np.random.default_rng(0)
         targets = np.log(costs.clip(0.05, 1e3)) + rng.normal(0, 0.1, costs.shape)
@@ -90,6 +92,7 @@ def main(argv=None):
         bare, projection = timed_pair(trainer, targets, mask, args.steps, args.repeats,
                                       masked_regression_loss)
         row = {'network': name, 'width': args.width, 'threads': args.threads, 'size': args.size,
+               'layers': args.layers,
                'bare_step_ms': bare * 1e3, 'projection_step_ms': projection * 1e3}
         row['ratio'] = row['projection_step_ms'] / row['bare_step_ms']
         line = (f'{name:>20}: bare {row["bare_step_ms"]:.2f} ms, projection '

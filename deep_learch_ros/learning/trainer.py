@@ -71,7 +71,7 @@ class TrainConfig:
                             "(PyTorch's default, which frames the map's edge)")
     dilated: bool = _setting(False, 'conv_only with dilated convolutions (receptive field 37 '
                              'cells, not 13)')
-    layers: int = _setting(6, "conv_only's 3x3 convolutions (receptive field 2 layers + 1 "
+    layers: int = _setting(4, "conv_only's 3x3 convolutions (receptive field 2 layers + 1 "
                            'cells; the paper: 6)')
     inner_steps: int = _setting(500, 'K, CNN training steps per LEARCH iteration')
     batch_scenes: int = _setting(32, 'scenes per projection batch')
@@ -147,11 +147,12 @@ class TrainConfig:
 
         Conv-Deconv-Linear (the Figure 1 network) of width 32 with transposed
         convolutions and zero padding, K = 100, margin a = 1, no augmentation,
-        and the all-learned cost: nothing lethal.
+        and the all-learned cost: nothing lethal; ``conv_only``, if chosen, of
+        the paper's six layers.
         """
         paper = {'model': 'conv_deconv_linear', 'width': 32, 'upsample': 'deconv',
                  'padding': 'zeros', 'inner_steps': 100, 'margin_scale': 1.0,
-                 'augment': False, 'lethal_occupied': False}
+                 'augment': False, 'lethal_occupied': False, 'layers': 6}
         return cls(**{**paper, **overrides})
 
     @classmethod
