@@ -53,7 +53,7 @@
     width: 16
     upsample: resize               # encoder-decoders: resize | deconv (the paper's)
     padding: replicate             # replicate | zeros
-    dilated: false                 # conv_only: dilated convolutions (receptive field 37)
+    dilated: false                 # conv_only: six dilated convolutions (field 37; layers 6)
     layers: 4                      # conv_only: 3x3 convolutions (receptive field 2 layers + 1)
     inner_steps: 100               # K per LEARCH iteration (offline default 500: online,
                                    # the data grow between iterations)

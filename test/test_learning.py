@@ -146,7 +146,7 @@ def test_a_compiled_projection_follows_the_eager_one():
     # dilated: the replicate padding of 1, 2, 4 and 8 cells, built by concatenation
     # when compiled (replicate_pad), by PyTorch's own padding when eager.
     data = small_dataset(n=12, demos=4)
-    config = TrainConfig(model='conv_only', width=4, inner_steps=8, dilated=True,
+    config = TrainConfig(model='conv_only', width=4, inner_steps=8, dilated=True, layers=6,
                          batch_scenes=4, seed=2)
     eager = LearchTrainer(data, config)
     compiled = LearchTrainer(data, config, compile_projection=True)

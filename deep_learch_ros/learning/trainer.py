@@ -69,8 +69,8 @@ class TrainConfig:
                              'convolution)')
     padding: str = _setting('replicate', "the convolutions' padding: replicate, or zeros "
                             "(PyTorch's default, which frames the map's edge)")
-    dilated: bool = _setting(False, 'conv_only with dilated convolutions (receptive field 37 '
-                             'cells, not 13)')
+    dilated: bool = _setting(False, 'conv_only of six dilated convolutions (receptive field 37 '
+                             'cells; with layers 6)')
     layers: int = _setting(4, "conv_only's 3x3 convolutions (receptive field 2 layers + 1 "
                            'cells; the paper: 6)')
     inner_steps: int = _setting(500, 'K, CNN training steps per LEARCH iteration')
@@ -128,7 +128,8 @@ class TrainConfig:
         if self.layers < 2:
             problems.append('layers must be at least 2')
         if self.dilated and self.layers != len(DILATIONS):
-            problems.append(f'dilated conv_only has {len(DILATIONS)} layers, not {self.layers}')
+            problems.append(f'dilated conv_only has {len(DILATIONS)} layers, not {self.layers}: '
+                            f'set layers to {len(DILATIONS)} with it')
         if self.padding not in PADDINGS:
             problems.append(f'padding must be one of {", ".join(PADDINGS)}')
         if self.upsample not in UPSAMPLING:
