@@ -59,8 +59,8 @@ def main(argv=None):
           f'{at(goals).mean():.3f}, either {(at(starts) | at(goals)).mean():.3f}')
     print('| cost | p on unknown cells | success | true-cost ratio | rank corr. |')
     print('|---|---|---|---|---|')
-    for name in ('sensor', 'constant'):
-        base = reference_costs(name, val)
+    bases = {name: reference_costs(name, val) for name in ('sensor', 'constant')}
+    for name, base in bases.items():
         for p in (float(x) for x in args.penalties.split(',')):
             m = evaluate(base + p * unknown, margins, val, 0.05, True)
             print(f'| {name} | {p:g} | {m["success_rate"]:.3f} | {m["cost_ratio"]:.3f} | '
@@ -71,7 +71,7 @@ def main(argv=None):
     print('| band r (cells from a seen obstacle) | hidden obstacle cells in it | p elsewhere '
           '| success | true-cost ratio | rank corr. |')
     print('|---|---|---|---|---|---|')
-    sensor = reference_costs('sensor', val)
+    sensor = bases['sensor']
     for r in (float(x) for x in args.bands.split(',')):
         band = unknown & (seen_distance <= r)
         caught = (hidden & band).sum() / hidden.sum()

@@ -15,8 +15,9 @@ obstacle): the valley; the mean learned cost of the near far field (within 7
 cells) over the deep far field's; the share of the far field learned at its most
 common value exactly (tied); and two ceilings of the metric on the same scenes: any
 cost whose values never tie (``untied_ceiling``), and the truth with its far field
-tied only where ``conv_only``'s 13x13 field sees nothing but free space
-(``field_ceiling``: where such a network's output is one value).
+tied only where the trained ``conv_only``'s field (``2 layers + 1`` cells square)
+sees nothing but free space (``field_ceiling``: where such a network's output is one
+value).
 """
 
 import argparse
@@ -33,12 +34,13 @@ from learning_quality import add_run_arguments, parse_overrides, quality_trainer
 import numpy as np  # noqa: E402
 from scipy.ndimage import distance_transform_edt, maximum_filter  # noqa: E402
 
-#: conv_only's six 3x3 layers: a cell sees 6 cells each way.
-FIELD_RADIUS = 6
 
+def rank_parts(costs: np.ndarray, dataset, field_radius: int) -> dict:
+    """
+    Return the parts of the rank correlation of ``costs`` [N, H, W] (see the module).
 
-def rank_parts(costs: np.ndarray, dataset) -> dict:
-    """Return the parts of the rank correlation of ``costs`` [N, H, W] (see the module)."""
+    ``field_radius``: the cells a network sees each way (``conv_only``: its layers).
+    """
     parts = {'metric': [], 'halo_only': [], 'far_share': [], 'far_flattened': [],
              'halo_below_far': [], 'near_far_over_deep_far': [], 'far_tied_share': [],
              'untied_ceiling': [], 'field_ceiling': []}
@@ -55,11 +57,11 @@ def rank_parts(costs: np.ndarray, dataset) -> dict:
         parts['far_share'].append(far.sum() / free.sum())
         flat = np.where(far, np.median(c[far]), c)
         parts['far_flattened'].append(rank_correlation(flat[free], true[free]))
-        values, counts = np.unique(c[far], return_counts=True)
+        _, counts = np.unique(c[far], return_counts=True)
         parts['far_tied_share'].append(counts.max() / far.sum())
         parts['untied_ceiling'].append(untied_rank_ceiling(true[free]))
-        # Exact ties where a 13x13 field (conv_only's) sees nothing but free space.
-        sees = maximum_filter(dataset.occupancy[s] != FREE, size=2 * FIELD_RADIUS + 1)
+        # Exact ties where the network's field sees nothing but free space.
+        sees = maximum_filter(dataset.occupancy[s] != FREE, size=2 * field_radius + 1)
         broken = true + np.where(far & sees, rng.uniform(0.0, 1e-9, true.shape), 0.0)
         parts['field_ceiling'].append(rank_correlation(broken[free], true[free]))
         distance = distance_transform_edt(dataset.occupancy[s] != OCCUPIED)
@@ -78,7 +80,7 @@ def main(argv=None):
     config = replace(TrainConfig(), **parse_overrides(args.set))
     trainer = quality_trainer(args.kind, args.scenes, args.seed, config, args.compile)
     trainer.run(args.iterations)
-    parts = rank_parts(trainer.costs(trainer.val.inputs), trainer.val.data)
+    parts = rank_parts(trainer.costs(trainer.val.inputs), trainer.val.data, config.layers)
     for key, value in parts.items():
         print(f'{key:>24}: {value:.4f}')
 

@@ -32,18 +32,17 @@ import numpy as np  # noqa: E402
 from scipy.ndimage import distance_transform_edt  # noqa: E402
 
 
-def heading_within(dataset, reach: float) -> float:
-    """Return the mean rank correlation of the truth with its heading term cut at ``reach``."""
+def heading_within(dataset, reaches) -> list:
+    """Return the mean rank correlation of the truth with its heading term cut at each reach."""
     out = []
     for s in range(dataset.n_scenes):
         true = dataset.true_cost[s].astype(np.float64)
         free = np.isfinite(true)
         static = chomp_cost(~free, CostParams())
-        pixels = dataset.occupancy[s] == HEADING
-        seen = distance_transform_edt(~pixels) <= reach
-        cut = np.where(seen & free, true, static)
-        out.append(rank_correlation(cut[free], true[free]))
-    return float(np.mean(out))
+        to_pixels = distance_transform_edt(dataset.occupancy[s] != HEADING)
+        cuts = [np.where((to_pixels <= r) & free, true, static) for r in reaches]
+        out.append([rank_correlation(cut[free], true[free]) for cut in cuts])
+    return np.mean(out, axis=0).tolist()
 
 
 def main(argv=None):
@@ -61,8 +60,9 @@ def main(argv=None):
             line = f'{kind} seed {seed} ({val.n_scenes} held out): ties broken ' \
                    f'{untied_rank_ceilings(val.true_cost):.4f}'
             if kind == 'moving_object':
-                line += ''.join(f', heading within {r}: {heading_within(val, float(r)):.4f}'
-                                for r in args.reach.split(','))
+                reaches = [float(r) for r in args.reach.split(',')]
+                line += ''.join(f', heading within {r:g}: {v:.4f}'
+                                for r, v in zip(reaches, heading_within(val, reaches)))
             print(line, flush=True)
 
 

@@ -62,10 +62,11 @@ def untied_rank_ceiling(truth: np.ndarray) -> float:
     the correlation is ``sqrt(var(t) / var(r))``, ``var(r) = (n^2 - 1) / 12``,
     however the ties are broken. Any other untied order scores at most this.
     """
+    truth = np.ravel(truth)
     n = len(truth)
     if n < 2:
         return 0.0
-    return float(np.sqrt(average_ranks(np.ravel(truth)).var() / ((n * n - 1) / 12.0)))
+    return float(np.sqrt(average_ranks(truth).var() / ((n * n - 1) / 12.0)))
 
 
 def untied_rank_ceilings(true_cost: np.ndarray) -> float:

@@ -117,16 +117,26 @@ class CostNetwork(nn.Module):
         return F.softplus(self.body(x)[:, 0]) + self.floor
 
 
+def conv_only_problems(layers: int, dilated: bool) -> list:
+    """Return what is wrong with a ``conv_only`` of ``layers`` layers (empty: nothing)."""
+    problems = []
+    if layers < 2:
+        problems.append('layers must be at least 2')
+    if dilated and layers != len(DILATIONS):
+        problems.append(f'dilated conv_only has {len(DILATIONS)} layers, not {layers}: '
+                        f'set layers to {len(DILATIONS)} with it')
+    return problems
+
+
 class ConvOnly(CostNetwork):
     """``layers`` 3x3 convolutions (six in the paper), resolution constant."""
 
     def __init__(self, in_channels: int, width: int = 32, floor: float = 0.05,
                  head: str = 'softplus', dilated: bool = False, layers: int = 6):
         super().__init__(floor, head)
-        if dilated and layers != len(DILATIONS):
-            raise ValueError(f'dilated conv_only has {len(DILATIONS)} layers, got {layers}')
-        if layers < 2:
-            raise ValueError(f'conv_only needs at least 2 layers, got {layers}')
+        problems = conv_only_problems(layers, dilated)
+        if problems:
+            raise ValueError('; '.join(problems))
         dil = DILATIONS if dilated else (1,) * layers
         convs = [_block(Conv2d(in_channels, width, 3, padding=dil[0], dilation=dil[0]),
                         width)]

@@ -37,7 +37,7 @@ from .encoding import CHANNELS, encode_occupancy
 from .functional_gradient import (augmented_costs, margin_map, occupied_targets,
                                   regression_targets)
 from .metrics import demo_lengths, evaluate
-from .networks import build_network, DILATIONS, NETWORKS, PADDINGS, UPSAMPLING
+from .networks import build_network, conv_only_problems, NETWORKS, PADDINGS, UPSAMPLING
 from ..planning import plan_many
 from ..planning.geometry import path_costs
 from ..worlds.dataset import split_scenes
@@ -125,11 +125,7 @@ class TrainConfig:
                 problems.append(f'{name} must be non-negative')
         if not 0 <= self.average < 1:
             problems.append('average must lie in [0, 1)')
-        if self.layers < 2:
-            problems.append('layers must be at least 2')
-        if self.dilated and self.layers != len(DILATIONS):
-            problems.append(f'dilated conv_only has {len(DILATIONS)} layers, not {self.layers}: '
-                            f'set layers to {len(DILATIONS)} with it')
+        problems += conv_only_problems(self.layers, self.dilated)
         if self.padding not in PADDINGS:
             problems.append(f'padding must be one of {", ".join(PADDINGS)}')
         if self.upsample not in UPSAMPLING:
