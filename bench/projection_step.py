@@ -3,7 +3,8 @@ The projection's Adam step against a bare PyTorch training step of the same netw
 
 Usage: python bench/projection_step.py [--steps 200] [--repeats 5] [--width 16]
                                        [--threads 1] [--size 32] [--networks NAME,...]
-                                       [--layers 4] [--no-compile]
+                                       [--layers 4] [--precision float32]
+                                       [--no-compile]
                                        [--out bench/results/projection_step.json]
 
 For each network, on 32x32 (``--size``) fully observable scenes with a batch of 32
@@ -13,6 +14,7 @@ indexed and transformed by a random symmetry, proximal and weight-decay terms),
 median seconds a step over ``--repeats`` runs of ``--steps`` steps, in one process
 one after the other, and their ratio; then the same two with the loss compiled
 (``torch.compile``, the trainer's ``compile=True``), its compile time apart.
+``--precision bfloat16`` runs both steps' passes under the trainer's bfloat16 autocast.
 """
 
 import argparse
@@ -27,7 +29,7 @@ from common import default_out, write_report  # noqa: E402
 
 from deep_learch_ros.learning.networks import NETWORKS  # noqa: E402
 from deep_learch_ros.learning.trainer import (  # noqa: E402
-    LearchTrainer, masked_regression_loss, TrainConfig)
+    LearchTrainer, masked_regression_loss, PRECISIONS, projection_autocast, TrainConfig)
 from deep_learch_ros.worlds import DemoParams, generate_dataset  # noqa: E402
 from deep_learch_ros.worlds.generate import params_with  # noqa: E402
 import numpy as np  # noqa: E402
@@ -43,9 +45,11 @@ def bare_step_seconds(trainer, targets, mask, steps: int, loss_fn) -> float:
     m = torch.from_numpy(mask[:batch])
     optimiser = torch.optim.Adam(net.parameters(), lr=trainer.config.learning_rate)
     net.train()
+    autocast = projection_autocast(trainer.device, trainer.config.precision)
     start = time.perf_counter()
     for _ in range(steps):
-        loss = loss_fn(net, x, y, m)
+        with autocast:
+            loss = loss_fn(net, x, y, m)
         optimiser.zero_grad(set_to_none=True)
         loss.backward()
         optimiser.step()
@@ -73,6 +77,8 @@ def main(argv=None):
     parser.add_argument('--networks', default=','.join(NETWORKS))
     parser.add_argument('--layers', type=int, default=TrainConfig().layers,
                         help="conv_only's layers")
+    parser.add_argument('--precision', choices=PRECISIONS, default=TrainConfig().precision,
+                        help="the projection's passes")
     parser.add_argument('--no-compile', dest='compile', action='store_false',
                         help='eager steps only')
     parser.add_argument('--out', default=default_out('projection_step'))
@@ -83,7 +89,8 @@ def main(argv=None):
     rows = []
     for name in args.networks.split(','):
         trainer = LearchTrainer(data, TrainConfig(model=name, width=args.width,
-                                                  inner_steps=args.steps, layers=args.layers))
+                                                  inner_steps=args.steps, layers=args.layers,
+                                                  precision=args.precision))
         costs, plans = trainer.loss_augmented_plans()
         rng = np.random.default_rng(0)
         targets = np.log(costs.clip(0.05, 1e3)) + rng.normal(0, 0.1, costs.shape)
@@ -92,7 +99,7 @@ def main(argv=None):
         bare, projection = timed_pair(trainer, targets, mask, args.steps, args.repeats,
                                       masked_regression_loss)
         row = {'network': name, 'width': args.width, 'threads': args.threads, 'size': args.size,
-               'layers': args.layers,
+               'layers': args.layers, 'precision': args.precision,
                'bare_step_ms': bare * 1e3, 'projection_step_ms': projection * 1e3}
         row['ratio'] = row['projection_step_ms'] / row['bare_step_ms']
         line = (f'{name:>20}: bare {row["bare_step_ms"]:.2f} ms, projection '

@@ -59,6 +59,7 @@
                                    # the data grow between iterations)
     batch_scenes: 32
     learning_rate: 0.001
+    precision: float32             # the projection's passes: float32 | bfloat16 (AMX, GPU)
     proximal: 0.001                # lambda1
     weight_decay: 0.00001          # lambda2
     eta: 0.1

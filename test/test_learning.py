@@ -118,6 +118,34 @@ def test_projection_lowers_the_masked_loss_and_the_proximal_term_holds_weights()
     assert moved[1e4] < 0.05 * moved[0.0]
 
 
+def test_a_bfloat16_projection_runs_its_passes_in_bfloat16_and_learns_as_float32_does():
+    """The convolutions see bfloat16 in training; weights and predictions stay float32."""
+    data = small_dataset()
+    drops = {}
+    for precision in ('float32', 'bfloat16'):
+        trainer = LearchTrainer(data, TrainConfig(width=8, inner_steps=40, seed=1,
+                                                  augment=False, precision=precision))
+        seen = set()
+        first_conv = next(m for m in trainer.net.modules() if isinstance(m, torch.nn.Conv2d))
+        first_conv.register_forward_hook(lambda module, args, out: seen.add(out.dtype))
+        costs = trainer.costs(trainer.train.inputs)
+        rng = np.random.default_rng(0)
+        mask = rng.uniform(size=costs.shape) < 0.3
+        targets = (np.log(costs) + rng.normal(0, 0.5, costs.shape)).astype(np.float32)
+        loss_before = trainer.masked_loss(targets, mask)
+        seen.clear()
+        trainer.project(targets, mask)
+        assert seen == {getattr(torch, precision)}
+        assert all(p.dtype == torch.float32 for p in trainer.net.parameters())
+        seen.clear()
+        drops[precision] = loss_before - trainer.masked_loss(targets, mask)
+        assert seen == {torch.float32} and costs.dtype == np.float64
+    assert drops['float32'] > 0
+    assert drops['bfloat16'] == pytest.approx(drops['float32'], rel=0.2)
+    with pytest.raises(ValueError, match='precision must be one of float32, bfloat16'):
+        TrainConfig(precision='float16')
+
+
 def test_penalty_gradients_are_the_gradients_of_the_penalty_terms():
     torch.manual_seed(0)
     params = [torch.randn(5, 3, requires_grad=True), torch.randn(7, requires_grad=True)]
@@ -283,19 +311,22 @@ def test_checkpoint_round_trip_and_resume_equals_an_uninterrupted_run(tmp_path):
 
 
 def test_a_checkpoint_from_before_a_later_setting_resumes_as_it_was_trained():
-    """A checkpoint without occupied_above or layers was trained with 0 and 6 layers."""
+    """A checkpoint without occupied_above, layers or precision: 0, 6 layers, float32."""
     data = small_dataset()
     old = TrainConfig(width=8, inner_steps=2, seed=4, occupied_above=0.0, layers=6)
     trainer = LearchTrainer(data, old)
     trainer.run(1)
     state = trainer.state()
     del state['config']['occupied_above'], state['config']['layers']
+    del state['config']['precision']
     assert TrainConfig.from_dict(state['config']) == old
     LearchTrainer(data, old).load_state(state)
     with pytest.raises(CheckpointError, match='occupied_above'):
         LearchTrainer(data, replace(old, occupied_above=2.0)).load_state(state)
     with pytest.raises(CheckpointError, match='layers'):
         LearchTrainer(data, replace(old, layers=5)).load_state(state)
+    with pytest.raises(CheckpointError, match='precision'):
+        LearchTrainer(data, replace(old, precision='bfloat16')).load_state(state)
 
 
 @pytest.mark.parametrize('layers', [2, 4, 5, 6])

@@ -55,7 +55,11 @@ NETWORK_SETTINGS = ('model', 'width', 'upsample', 'padding', 'dilated', 'layers'
 
 #: Settings added after checkpoints were first written, each with the value that
 #: reproduces the runs made before it: a checkpoint without one was trained so.
-LATER_SETTINGS = {'occupied_above': 0.0, 'layers': 6}
+LATER_SETTINGS = {'occupied_above': 0.0, 'layers': 6, 'precision': 'float32'}
+
+#: The projection's arithmetic: float32, or bfloat16 autocast of its forward and backward
+#: passes (weights, Adam, the loss's sum and every prediction stay float32).
+PRECISIONS = ('float32', 'bfloat16')
 
 
 @dataclass(frozen=True)
@@ -76,6 +80,9 @@ class TrainConfig:
     inner_steps: int = _setting(500, 'K, CNN training steps per LEARCH iteration')
     batch_scenes: int = _setting(32, 'scenes per projection batch')
     learning_rate: float = _setting(1e-3, "Adam's step size")
+    precision: str = _setting('float32', "the projection's forward and backward passes: "
+                              'float32, or bfloat16 (autocast; fast where the CPU has AMX '
+                              'or on a GPU, slower elsewhere; predictions stay float32)')
     proximal: float = _setting(1e-3, 'lambda1, the proximal term |w - w_t|^2')
     weight_decay: float = _setting(1e-5, 'lambda2, the weight decay |w|^2')
     eta: float = _setting(0.1, 'functional-gradient step size')
@@ -130,6 +137,8 @@ class TrainConfig:
             problems.append(f'padding must be one of {", ".join(PADDINGS)}')
         if self.upsample not in UPSAMPLING:
             problems.append(f'upsample must be one of {", ".join(UPSAMPLING)}')
+        if self.precision not in PRECISIONS:
+            problems.append(f'precision must be one of {", ".join(PRECISIONS)}')
         if self.eta_schedule not in ('constant', 'inverse'):
             problems.append("eta_schedule must be 'constant' or 'inverse'")
         if not 0 < self.validation_fraction < 1:
@@ -352,6 +361,7 @@ class LearchTrainer:
         keep = torch.from_numpy(mask).to(self.device)
         n = len(target)
         batch = min(cfg.batch_scenes, n)
+        autocast = projection_autocast(self.device, cfg.precision)
         self.net.train()
         loss_value = float('nan')
         for _ in range(cfg.inner_steps):
@@ -366,8 +376,9 @@ class LearchTrainer:
                 x, y, m = (grid_symmetry(v, k) for v in (x, y, m))
             # one memory layout for every symmetry (one compiled graph), copied once
             x = x.contiguous(memory_format=self.memory_format)
-            loss = self.regression_loss(self.net, x, y.contiguous(), m.contiguous(),
-                                        log_space=cfg.exponentiated)
+            with autocast:
+                loss = self.regression_loss(self.net, x, y.contiguous(), m.contiguous(),
+                                            log_space=cfg.exponentiated)
             optimiser.zero_grad(set_to_none=True)
             loss.backward()
             add_penalty_gradients(params, anchor, cfg.proximal, cfg.weight_decay)
@@ -512,6 +523,11 @@ class LearchTrainer:
             raise CheckpointError(f'the checkpoint has a bad generator state ({exc})')
         self.iteration = int(state['iteration'])
         self.history = [dict(row) for row in state['history']]
+
+
+def projection_autocast(device: torch.device, precision: str):
+    """Return the autocast context of the projection's step at ``precision`` on ``device``."""
+    return torch.autocast(device.type, dtype=torch.bfloat16, enabled=precision == 'bfloat16')
 
 
 def masked_regression_loss(net, x: torch.Tensor, y: torch.Tensor, m: torch.Tensor,

@@ -64,7 +64,7 @@ LIVE_SETTINGS = {
     'eta': (1e-9, 100.0), 'eta_m': (1e-9, 1e6), 'margin_scale': (0.0, 100.0),
     'margin_sigma': (1e-3, 1e3), 'augmented_floor': (1e-9, 1e3),
     'validation_fraction': (1e-3, 0.999), 'average': (0.0, 0.999), 'eta_schedule': None,
-    'augment': None,
+    'augment': None, 'precision': None,
     'lethal_occupied': None, 'occupied_above': (0.0, 1e6)}
 
 #: The buffer's limits (all may change while the node runs) and the least value of each.
