@@ -11,6 +11,8 @@
 #             set, split and initialisation; runs go to OUT/<dataset>/<settings>/seed<S>
 #   KS        inner steps, comma-separated (default 100,500,1000,2000,4000)
 #   WIDTH     channels per layer (default: the settings' own)
+#   JOBS      runs trained at once, each in its own process (default 1); 2 uses both
+#             cores of this machine with one thread a run (`deep-learch train --jobs`)
 #   COMPILE   1 (default): `--compile` (torch.compile the projection, 1.5x on CPU); 0: eager
 #   TRAIN_ARGS  extra `deep-learch train` flags
 set -euo pipefail
@@ -37,5 +39,5 @@ for SEED in $SEEDS; do
   if ls "$DIR"/*/checkpoint.pt >/dev/null 2>&1; then RESUME=(--resume); fi
   # shellcheck disable=SC2086
   "$BIN" train --data "$DATA" --inner-steps "$KS" --iterations 30 --baseline single_step \
-      --seed "$SEED" --out "$DIR" "${EXTRA[@]}" "${RESUME[@]}" ${TRAIN_ARGS:-}
+      --seed "$SEED" --out "$DIR" --jobs "${JOBS:-1}" "${EXTRA[@]}" "${RESUME[@]}" ${TRAIN_ARGS:-}
 done

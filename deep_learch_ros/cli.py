@@ -216,7 +216,7 @@ def cmd_train(args) -> int:
         runs = run_experiment(dataset, config, inner_steps, args.iterations, args.out,
                               resume=args.resume, baseline=args.baseline == 'single_step',
                               device=device, progress=progress, compile_projection=args.compile,
-                              planner=_planner(args.ray))
+                              planner=_planner(args.ray), jobs=args.jobs)
     except (CheckpointError, GridSizeError, FileExistsError, ValueError) as exc:
         raise CommandError(str(exc))
     finally:
@@ -360,6 +360,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--compile', action='store_true',
                    help="torch.compile the projection's steps (1.5x faster on CPU; a C++ "
                    'compiler and about 10 to 30 s a run to compile)')
+    p.add_argument('--jobs', type=int, default=1,
+                   help='runs trained at once, each in a process of its own with its share '
+                   'of the cores, the most steps first (default 1: one after the other)')
     _add_ray_flag(p)
     add_training_flags(p)
     p.set_defaults(func=cmd_train)

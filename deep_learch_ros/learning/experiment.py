@@ -4,12 +4,16 @@ Several Deep-LEARCH runs on one data set (one per K, plus the single-step baseli
 Each run lives in ``OUT/<run>/`` with its checkpoint (written after every
 iteration); all runs' per-iteration metrics go to ``OUT/metrics.csv``. A run
 resumed with ``resume=True`` continues from its checkpoint; a finished run is
-not repeated.
+not repeated. With ``jobs > 1`` the runs train side by side, each in its own process
+on its share of the cores, the longest first; this process alone writes the metrics.
 """
 
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 import csv
 from dataclasses import replace
+import multiprocessing
 import os
+import queue as queue_module
 
 from .checkpoint import load_checkpoint, save_checkpoint
 from .trainer import LearchTrainer, TrainConfig
@@ -48,7 +52,7 @@ def write_metrics(out_dir: str, runs: dict) -> str:
 def run_experiment(dataset, base: TrainConfig, inner_steps, iterations: int, out_dir: str,
                    resume: bool = False, baseline: bool = False, device: str = 'cpu',
                    progress=None, compile_projection: bool = False,
-                   planner=plan_many) -> dict:
+                   planner=plan_many, jobs: int = 1) -> dict:
     """
     Train one run per K in ``inner_steps`` (and the K = 1 baseline); return the runs.
 
@@ -56,31 +60,113 @@ def run_experiment(dataset, base: TrainConfig, inner_steps, iterations: int, out
     after every iteration. ``compile_projection``: the projections' loss through
     ``torch.compile`` (not for the K = 1 baseline, whose run is shorter than a
     compile). ``planner``: what plans (default :func:`plan_many`; a RayPlanner).
+    ``jobs``: runs trained at once, each in a process of its own (spawned) with
+    ``cpu_count // jobs`` threads; 1 trains them one after the other here.
     """
     plans = [(replace(base, inner_steps=k), run_name(k, False)) for k in inner_steps]
     if baseline:
         plans.append((replace(base, inner_steps=1), run_name(1, True)))
-    runs = {}
-    for config, name in plans:
-        trainer = LearchTrainer(dataset, config, device,
-                                compile_projection=compile_projection and config.inner_steps > 1,
-                                planner=planner)
+    if jobs < 1:
+        raise ValueError('jobs must be at least 1')
+    if jobs > 1 and planner is not plan_many:
+        raise ValueError('runs in parallel processes plan with their own numba planner: '
+                         'jobs > 1 does not take a Ray planner')
+    for _, name in plans:
         path = checkpoint_path(out_dir, name)
-        if resume and os.path.exists(path):
-            trainer.load_state(load_checkpoint(path))
-        elif os.path.exists(path) and not resume:
+        if os.path.exists(path) and not resume:
             raise FileExistsError(f'{path} exists: pass --resume to continue it, or choose '
                                   'another --out')
-        runs[name] = (config, trainer.history)
+    os.makedirs(out_dir, exist_ok=True)
+    if jobs > 1:
+        return _run_in_processes(dataset, plans, iterations, out_dir, resume, device,
+                                 progress, compile_projection, jobs)
+    runs = {}
+    for config, name in plans:
+        def update(history, row, name=name, config=config):
+            runs[name] = (config, history)
+            if row is not None:
+                write_metrics(out_dir, runs)
+                if progress is not None:
+                    progress(name, row)
 
-        def after(row, name=name, trainer=trainer, path=path, config=config):
-            save_checkpoint(trainer.state(), path)
-            runs[name] = (config, trainer.history)
-            write_metrics(out_dir, runs)
-            if progress is not None:
-                progress(name, row)
-
-        trainer.run(iterations, callback=after)
-        runs[name] = (config, trainer.history)
+        _train_run(dataset, config, name, iterations, out_dir, resume, device,
+                   compile_projection, planner, update)
     write_metrics(out_dir, runs)
     return runs
+
+
+def _train_run(dataset, config, name, iterations, out_dir, resume, device, compile_projection,
+               planner, update) -> None:
+    """
+    Train (or resume) one run, checkpointing every iteration.
+
+    ``update(history, row)`` is called with the run's history before it trains
+    (``row`` None) and after every iteration (``row`` the iteration's).
+    """
+    trainer = LearchTrainer(dataset, config, device,
+                            compile_projection=compile_projection and config.inner_steps > 1,
+                            planner=planner)
+    path = checkpoint_path(out_dir, name)
+    if resume and os.path.exists(path):
+        trainer.load_state(load_checkpoint(path))
+    update(trainer.history, None)
+
+    def after(row):
+        save_checkpoint(trainer.state(), path)
+        update(trainer.history, row)
+
+    trainer.run(iterations, callback=after)
+
+
+def _run_in_processes(dataset, plans, iterations, out_dir, resume, device, progress,
+                      compile_projection, jobs) -> dict:
+    """Train ``plans`` in ``jobs`` spawned processes; gather their rows here, in order."""
+    context = multiprocessing.get_context('spawn')
+    threads = max(1, (os.cpu_count() or 1) // jobs)
+    runs = {name: (config, []) for config, name in plans}
+    with context.Manager() as manager, ProcessPoolExecutor(
+            jobs, mp_context=context, initializer=_limit_threads, initargs=(threads,)) as pool:
+        rows = manager.Queue()
+        pending = {pool.submit(_train_in_process, dataset, config, name, iterations, out_dir,
+                               resume, device, compile_projection, rows)
+                   # the most projection steps first: the longest runs set the end
+                   for config, name in sorted(plans, key=lambda p: -p[0].inner_steps)}
+        while pending:
+            done, pending = wait(pending, timeout=0.5, return_when=FIRST_COMPLETED)
+            _drain(rows, runs, out_dir, progress)
+            for future in done:
+                future.result()         # a run's error is raised here, as it was there
+        _drain(rows, runs, out_dir, progress)
+    write_metrics(out_dir, runs)
+    return runs
+
+
+def _drain(rows, runs, out_dir, progress) -> None:
+    """Take the messages the runs sent: their histories, then each new iteration."""
+    changed = False
+    while True:
+        try:
+            name, history, row = rows.get_nowait()
+        except queue_module.Empty:
+            break
+        runs[name] = (runs[name][0], history)
+        changed = True
+        if row is not None and progress is not None:
+            progress(name, row)
+    if changed:
+        write_metrics(out_dir, runs)
+
+
+def _limit_threads(threads: int) -> None:
+    """Give a run's process its share of the cores (torch and numba alike)."""
+    import numba
+    import torch
+    torch.set_num_threads(threads)
+    numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
+
+
+def _train_in_process(dataset, config, name, iterations, out_dir, resume, device,
+                      compile_projection, rows) -> None:
+    """One run of :func:`_run_in_processes`, sending (name, history, row) to ``rows``."""
+    _train_run(dataset, config, name, iterations, out_dir, resume, device, compile_projection,
+               plan_many, lambda history, row: rows.put((name, list(history), row)))
