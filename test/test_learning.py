@@ -6,6 +6,7 @@ import os
 import pickle
 import shutil
 import subprocess
+import time
 
 from deep_learch_ros.install_paths import program
 from deep_learch_ros.learning.checkpoint import (CheckpointError, load_checkpoint,
@@ -542,10 +543,12 @@ def test_runs_trained_in_parallel_processes_match_runs_one_after_the_other(tmp_p
     csv_one = (tmp_path / 'one' / 'metrics.csv').read_text().splitlines()
     csv_two = (tmp_path / 'two' / 'metrics.csv').read_text().splitlines()
     assert [r.split(',')[:4] for r in csv_two] == [r.split(',')[:4] for r in csv_one]
-    # A run's error in its process is the caller's error.
-    (tmp_path / 'two' / 'K6' / 'checkpoint.pt').write_bytes(b'garbage')
+    # A run's error in its process is the caller's, at once: the long run beside it ends.
+    (tmp_path / 'two' / 'K3' / 'checkpoint.pt').write_bytes(b'garbage')
+    started = time.monotonic()
     with pytest.raises(CheckpointError):
-        run_experiment(data, base, [3, 6], 3, str(tmp_path / 'two'), jobs=2, resume=True)
+        run_experiment(data, base, [3, 5000], 50, str(tmp_path / 'two'), jobs=2, resume=True)
+    assert time.monotonic() - started < 60      # K = 5,000 for 50 iterations: many minutes
     with pytest.raises(ValueError, match='jobs must be at least 1'):
         run_experiment(data, base, [3], 1, str(tmp_path / 'three'), jobs=0)
 

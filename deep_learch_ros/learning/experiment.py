@@ -8,7 +8,6 @@ not repeated. With ``jobs > 1`` the runs train side by side, each in its own pro
 on its share of the cores, the longest first; this process alone writes the metrics.
 """
 
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 import csv
 from dataclasses import replace
 import multiprocessing
@@ -120,22 +119,29 @@ def _train_run(dataset, config, name, iterations, out_dir, resume, device, compi
 
 def _run_in_processes(dataset, plans, iterations, out_dir, resume, device, progress,
                       compile_projection, jobs) -> dict:
-    """Train ``plans`` in ``jobs`` spawned processes; gather their rows here, in order."""
+    """
+    Train ``plans`` in ``jobs`` spawned processes; gather their rows here, in order.
+
+    The first run to fail ends the others (their checkpoints hold their last
+    iteration) and its error is raised here.
+    """
     context = multiprocessing.get_context('spawn')
     threads = max(1, (os.cpu_count() or 1) // jobs)
     runs = {name: (config, []) for config, name in plans}
-    with context.Manager() as manager, ProcessPoolExecutor(
-            jobs, mp_context=context, initializer=_limit_threads, initargs=(threads,)) as pool:
+    with context.Manager() as manager, context.Pool(
+            jobs, initializer=_limit_threads, initargs=(threads,)) as pool:
         rows = manager.Queue()
-        pending = {pool.submit(_train_in_process, dataset, config, name, iterations, out_dir,
-                               resume, device, compile_projection, rows)
+        pending = [pool.apply_async(_train_in_process, (dataset, config, name, iterations,
+                                                        out_dir, resume, device,
+                                                        compile_projection, rows))
                    # the most projection steps first: the longest runs set the end
-                   for config, name in sorted(plans, key=lambda p: -p[0].inner_steps)}
+                   for config, name in sorted(plans, key=lambda p: -p[0].inner_steps)]
         while pending:
-            done, pending = wait(pending, timeout=0.5, return_when=FIRST_COMPLETED)
+            pending[0].wait(0.5)
             _drain(rows, runs, out_dir, progress)
-            for future in done:
-                future.result()         # a run's error is raised here, as it was there
+            for result in [r for r in pending if r.ready()]:
+                pending.remove(result)
+                result.get()            # a run's error is raised here (the pool ends)
         _drain(rows, runs, out_dir, progress)
     write_metrics(out_dir, runs)
     return runs
