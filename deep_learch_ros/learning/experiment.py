@@ -76,22 +76,27 @@ def run_experiment(dataset, base: TrainConfig, inner_steps, iterations: int, out
             raise FileExistsError(f'{path} exists: pass --resume to continue it, or choose '
                                   'another --out')
     os.makedirs(out_dir, exist_ok=True)
+    runs = {name: (config, []) for config, name in plans}
     if jobs > 1:
-        return _run_in_processes(dataset, plans, iterations, out_dir, resume, device,
-                                 progress, compile_projection, jobs)
-    runs = {}
+        _run_in_processes(dataset, plans, runs, iterations, out_dir, resume, device,
+                          progress, compile_projection, jobs)
+        return runs
     for config, name in plans:
-        def update(history, row, name=name, config=config):
-            runs[name] = (config, history)
-            if row is not None:
-                write_metrics(out_dir, runs)
-                if progress is not None:
-                    progress(name, row)
-
         _train_run(dataset, config, name, iterations, out_dir, resume, device,
-                   compile_projection, planner, update)
+                   compile_projection, planner,
+                   lambda history, row, name=name: _record(runs, out_dir, progress, name,
+                                                           history, row))
     write_metrics(out_dir, runs)
     return runs
+
+
+def _record(runs, out_dir, progress, name, history, row) -> None:
+    """Keep run ``name``'s history; after an iteration (``row``), write the metrics, report."""
+    runs[name] = (runs[name][0], history)
+    if row is not None:
+        write_metrics(out_dir, runs)
+        if progress is not None:
+            progress(name, row)
 
 
 def _train_run(dataset, config, name, iterations, out_dir, resume, device, compile_projection,
@@ -117,17 +122,16 @@ def _train_run(dataset, config, name, iterations, out_dir, resume, device, compi
     trainer.run(iterations, callback=after)
 
 
-def _run_in_processes(dataset, plans, iterations, out_dir, resume, device, progress,
-                      compile_projection, jobs) -> dict:
+def _run_in_processes(dataset, plans, runs, iterations, out_dir, resume, device, progress,
+                      compile_projection, jobs) -> None:
     """
-    Train ``plans`` in ``jobs`` spawned processes; gather their rows here, in order.
+    Train ``plans`` in ``jobs`` spawned processes; gather their rows into ``runs`` here.
 
     The first run to fail ends the others (their checkpoints hold their last
     iteration) and its error is raised here.
     """
     context = multiprocessing.get_context('spawn')
     threads = max(1, (os.cpu_count() or 1) // jobs)
-    runs = {name: (config, []) for config, name in plans}
     with context.Manager() as manager, context.Pool(
             jobs, initializer=_limit_threads, initargs=(threads,)) as pool:
         rows = manager.Queue()
@@ -144,23 +148,16 @@ def _run_in_processes(dataset, plans, iterations, out_dir, resume, device, progr
                 result.get()            # a run's error is raised here (the pool ends)
         _drain(rows, runs, out_dir, progress)
     write_metrics(out_dir, runs)
-    return runs
 
 
 def _drain(rows, runs, out_dir, progress) -> None:
-    """Take the messages the runs sent: their histories, then each new iteration."""
-    changed = False
+    """Record the messages the runs sent: their histories, then each new iteration."""
     while True:
         try:
-            name, history, row = rows.get_nowait()
+            message = rows.get_nowait()
         except queue_module.Empty:
-            break
-        runs[name] = (runs[name][0], history)
-        changed = True
-        if row is not None and progress is not None:
-            progress(name, row)
-    if changed:
-        write_metrics(out_dir, runs)
+            return
+        _record(runs, out_dir, progress, *message)
 
 
 def _limit_threads(threads: int) -> None:
