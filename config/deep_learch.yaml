@@ -87,6 +87,6 @@
     checkpoint: ""                 # e.g. learner.pt: written every iteration, resumed from on
                                    # start; learner.journal beside it keeps all input
     device: cpu                    # of the training process
-    train_threads: 0               # torch threads of the training process (0: default)
+    train_threads: 0               # training process threads (0: all cores but one, >= 1)
     compile_projection: false      # torch.compile the projection (1.5x a step on CPU)
     ray_address: ""                # plan on a Ray cluster: auto, local or HOST:PORT

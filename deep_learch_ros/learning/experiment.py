@@ -17,6 +17,7 @@ import queue as queue_module
 from .checkpoint import load_checkpoint, save_checkpoint
 from .trainer import LearchTrainer, TrainConfig
 from ..planning import plan_many
+from ..threads import limit_threads
 
 COLUMNS = ('run', 'inner_steps', 'iteration', 'planner_calls', 'wall_seconds', 'plan_seconds',
            'target_seconds', 'projection_seconds', 'eval_seconds', 'train_loss',
@@ -133,7 +134,7 @@ def _run_in_processes(dataset, plans, runs, iterations, out_dir, resume, device,
     context = multiprocessing.get_context('spawn')
     threads = max(1, (os.cpu_count() or 1) // jobs)
     with context.Manager() as manager, context.Pool(
-            jobs, initializer=_limit_threads, initargs=(threads,)) as pool:
+            jobs, initializer=limit_threads, initargs=(threads,)) as pool:
         rows = manager.Queue()
         pending = [pool.apply_async(_train_in_process, (dataset, config, name, iterations,
                                                         out_dir, resume, device,
@@ -158,14 +159,6 @@ def _drain(rows, runs, out_dir, progress) -> None:
         except queue_module.Empty:
             return
         _record(runs, out_dir, progress, *message)
-
-
-def _limit_threads(threads: int) -> None:
-    """Give a run's process its share of the cores (torch and numba alike)."""
-    import numba
-    import torch
-    torch.set_num_threads(threads)
-    numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
 
 
 def _train_in_process(dataset, config, name, iterations, out_dir, resume, device,

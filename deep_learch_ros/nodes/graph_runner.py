@@ -37,6 +37,9 @@ from ..install_paths import program, share_file
 # runner's watcher (demonstrations are volatile: made before both listen, one is lost).
 #: (log name, program, arguments), as in launch/deep_learch.launch.py.
 EXPERT = ['-r', '__node:=expert', '-r', 'get_plan:=expert/get_plan', '-r', 'plan:=expert/plan']
+#: The learner's buffer in the demo: the newest scenes, at most this many (a bounded
+#: iteration: 6 iterations idle see 9 to 40 scenes; beside training runs, 230).
+DEMO_MAX_SCENES = 120
 NODES = [('world_publisher', 'world_publisher', []), ('expert', 'planner', EXPERT),
          ('demonstrator', 'demonstrator', ['-p', 'min_subscribers:=2']),
          ('learner', 'learner', []), ('planner', 'planner', [])]
@@ -189,14 +192,21 @@ def main(argv=None):
     parser.add_argument('--iterations', type=int, default=6)
     parser.add_argument('--timeout', type=float, default=240.0,
                         help='seconds to wait for the iterations')
+    parser.add_argument('--max-scenes', type=int, default=DEMO_MAX_SCENES,
+                        help="the learner's max_scenes: scenes arrive at the world's rate "
+                             'and each iteration trains on all those kept, so on a busy '
+                             'machine the iterations would grow without it')
     args = parser.parse_args(argv)
+    if args.max_scenes < 1:
+        parser.error('--max-scenes must be at least 1')
     config = args.config or default_config()
     os.makedirs(args.out, exist_ok=True)
     env = dict(os.environ)
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     env.setdefault('ROS_DOMAIN_ID', '42')
     os.environ.update(env)
-    procs = start_graph(config, env, args.out)
+    procs = start_graph(config, env, args.out,
+                        {'learner': ['-p', f'max_scenes:={args.max_scenes}']})
     rclpy.init()
     watcher = Watcher()
     code = 0

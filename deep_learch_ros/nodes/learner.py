@@ -156,7 +156,8 @@ class LearnerNode(LifecycleNode):
         declare(self, 'device', 'cpu', ParameterDescriptor(
             description='torch device of the training process: cpu, cuda or auto', **ro))
         declare(self, 'train_threads', 0, ParameterDescriptor(
-            description='torch threads of the training process (0: torch default)',
+            description='threads of the training process, torch and numba (0: all cores '
+                        'but one, at least 1)',
             **int_range(0, 1024), **ro))
         declare(self, 'compile_projection', False, ParameterDescriptor(
             description="torch.compile the projection's steps in the training process "

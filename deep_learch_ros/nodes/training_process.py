@@ -23,6 +23,7 @@ import threading
 import time
 
 from .training_protocol import Answer, Save, Step, Stop, Stopped, Unknown
+from ..threads import limit_threads, spare_cores
 
 
 def decode_demonstration(data: bytes):
@@ -70,8 +71,9 @@ def trainer_main(conn, config_dict: dict, device: str, checkpoint: str, threads:
     import torch
     from ..learning.online import OnlineLearch, Trained
     from ..learning.trainer import TrainConfig
-    if threads > 0:
-        torch.set_num_threads(threads)
+    # Not every core by default: the graph's other nodes need one, and OpenMP's threads
+    # wait on each other when one of them has no core (an iteration 15x slower).
+    limit_threads(threads if threads > 0 else spare_cores())
     learning = OnlineLearch(TrainConfig.from_dict(config_dict), device, checkpoint,
                             compile_projection=compile_projection, ray_address=ray_address)
     while True:
@@ -87,7 +89,8 @@ def trainer_main(conn, config_dict: dict, device: str, checkpoint: str, threads:
             if isinstance(result, Trained) and checkpoint:
                 # After every iteration: a kill loses at most the one in progress.
                 learning.save(checkpoint)
-            answer = Answer(result, dict(learning.counts))
+            # The threads it computes with, as /diagnostics shows them: what it really got.
+            answer = Answer(result, dict(learning.counts, train_threads=torch.get_num_threads()))
         elif isinstance(request, Save):
             answer = learning.save(request.path)
         elif isinstance(request, Stop):

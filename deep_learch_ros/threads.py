@@ -1,0 +1,21 @@
+"""How many threads torch and numba compute with, set in one place."""
+
+
+def limit_threads(threads: int) -> None:
+    """
+    Compute with ``threads`` threads in torch and in numba's parallel loops alike.
+
+    Both run on one OpenMP runtime here (numba's ``omp`` layer). Setting torch's count
+    alone did not hold: the learner's training process, set to 1 thread, computed with
+    2 from its first iteration (its plans and projection) on; set with numba's, it keeps 1.
+    """
+    import numba
+    import torch
+    torch.set_num_threads(threads)
+    numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
+
+
+def spare_cores() -> int:
+    """Return the cores this process may use but one (at least 1): a node's share."""
+    import os
+    return max(1, len(os.sched_getaffinity(0)) - 1)
