@@ -6,6 +6,7 @@ import shutil
 import subprocess
 import sys
 
+from deep_learch_ros.install_paths import program
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -62,3 +63,10 @@ def test_graph_overrides_beat_the_parameter_files_wildcards():
         node.destroy_node()
     finally:
         rclpy.shutdown(context=context)
+
+
+def test_the_graph_runner_refuses_an_empty_learner_buffer_before_starting_anything():
+    proc = subprocess.run([program('deep-learch-graph'), '--max-scenes', '0'],
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2
+    assert proc.stderr.strip().splitlines()[-1].endswith('--max-scenes must be at least 1')
