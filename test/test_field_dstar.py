@@ -356,8 +356,7 @@ def test_a_search_stopped_early_gives_the_full_search_path(stop_margin):
     Compared with extraction on the values of a search run to the end, on random
     maps with obstacles; a margin of 0 forces the check-and-finish branch often.
     """
-    from deep_learch_ros.planning.field_dstar import (_extract, _plan_one, new_workspace,
-                                                      search_values)
+    from deep_learch_ros.planning.field_dstar import _extract, _plan_alone, search_values
     from deep_learch_ros.planning.geometry import pad_cost
     rng = np.random.default_rng(7)
     compared = 0
@@ -371,8 +370,7 @@ def test_a_search_stopped_early_gives_the_full_search_path(stop_margin):
             if rng.random() < 0.3:
                 start = np.floor(start)
             out = np.empty((20000, 2))
-            k, value, _, status = _plan_one(padded, *start, *goal, out, new_workspace(n, n),
-                                            stop_margin)
+            k, value, _, status = _plan_alone(padded, *start, *goal, out, stop_margin)
             full = np.empty((20000, 2))
             k_full, value_full, status_full = _extract(padded, search_values(padded, *goal),
                                                        *start, *goal, full)

@@ -750,6 +750,20 @@ def _plan_one(padded, sx, sy, gx, gy, out, work, stop_margin=STOP_MARGIN):
     return n, value, cost, status
 
 
+@numba.njit(cache=True, nogil=True)
+def _plan_alone(padded, sx, sy, gx, gy, out, stop_margin=STOP_MARGIN):
+    """
+    :func:`_plan_one` with a workspace of its own: what Python calls.
+
+    Python never holds a workspace: ``new_workspace`` called from Python, loaded from
+    numba's cache after a batch had compiled it, failed to return its tuple ("descr is
+    NULL" in numba 0.68's array boxing): ``deep-learch train`` crashed on its first
+    winding path after this file changed, and the next ``plan`` after a batch did too.
+    """
+    work = new_workspace(padded.shape[0] - 2, padded.shape[1] - 2)
+    return _plan_one(padded, sx, sy, gx, gy, out, work, stop_margin)
+
+
 @numba.njit(cache=True, parallel=True, nogil=True)
 def _plan_batch(costs, map_index, starts, goals, out, n_points, values, path_costs, status,
                 n_chunks):
@@ -953,9 +967,9 @@ def plan_validated(costs, starts, goals, map_index, chunk: int = 1024,
             if status[b] == BUFFER_FULL:
                 # A winding path: rerun alone with a buffer that always fits.
                 big = np.empty((_max_path_points(h, w), 2))
-                n, values[b], path_costs[b], status[b] = _plan_one(
+                n, values[b], path_costs[b], status[b] = _plan_alone(
                     pad_cost(costs[map_index[b]]), starts[b, 0], starts[b, 1],
-                    goals[b, 0], goals[b, 1], big, new_workspace(h, w))
+                    goals[b, 0], goals[b, 1], big)
                 paths.append(big[:n].copy())
             else:
                 paths.append(out[k, :n_points[k]].copy())
@@ -1001,12 +1015,11 @@ def plan(cost, start, goal) -> Plan:
     g = _validate_points([goal], cost[None], _ONE_MAP, 'goal')[0]
     h, w = cost.shape
     padded = pad_cost(cost)
-    work = new_workspace(h, w)
     out = np.empty((_path_capacity(h, w), 2))
-    n, value, path_cost_, status = _plan_one(padded, s[0], s[1], g[0], g[1], out, work)
+    n, value, path_cost_, status = _plan_alone(padded, s[0], s[1], g[0], g[1], out)
     if status == BUFFER_FULL:
         out = np.empty((_max_path_points(h, w), 2))
-        n, value, path_cost_, status = _plan_one(padded, s[0], s[1], g[0], g[1], out, work)
+        n, value, path_cost_, status = _plan_alone(padded, s[0], s[1], g[0], g[1], out)
     if status == NO_PATH:
         raise NoPathError(f'the goal ({g[0]:g}, {g[1]:g}) cannot be reached from the start '
                           f'({s[0]:g}, {s[1]:g})')
