@@ -1,5 +1,17 @@
 """How many threads torch and numba compute with, set in one place."""
 
+import os
+
+
+def usable_cores() -> int:
+    """Return the cores this process may run on (its CPU affinity)."""
+    return len(os.sched_getaffinity(0))
+
+
+def spare_cores() -> int:
+    """Return the cores this process may use but one (at least 1): a node's share."""
+    return max(1, usable_cores() - 1)
+
 
 def limit_threads(threads: int) -> None:
     """
@@ -13,9 +25,3 @@ def limit_threads(threads: int) -> None:
     import torch
     torch.set_num_threads(threads)
     numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
-
-
-def spare_cores() -> int:
-    """Return the cores this process may use but one (at least 1): a node's share."""
-    import os
-    return max(1, len(os.sched_getaffinity(0)) - 1)

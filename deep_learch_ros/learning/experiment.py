@@ -17,7 +17,7 @@ import queue as queue_module
 from .checkpoint import load_checkpoint, save_checkpoint
 from .trainer import LearchTrainer, TrainConfig
 from ..planning import plan_many
-from ..threads import limit_threads
+from ..threads import limit_threads, usable_cores
 
 COLUMNS = ('run', 'inner_steps', 'iteration', 'planner_calls', 'wall_seconds', 'plan_seconds',
            'target_seconds', 'projection_seconds', 'eval_seconds', 'train_loss',
@@ -61,7 +61,7 @@ def run_experiment(dataset, base: TrainConfig, inner_steps, iterations: int, out
     ``torch.compile`` (not for the K = 1 baseline, whose run is shorter than a
     compile). ``planner``: what plans (default :func:`plan_many`; a RayPlanner).
     ``jobs``: runs trained at once, each in a process of its own (spawned) with
-    ``cpu_count // jobs`` threads; 1 trains them one after the other here.
+    ``usable_cores() // jobs`` threads; 1 trains them one after the other here.
     """
     plans = [(replace(base, inner_steps=k), run_name(k, False)) for k in inner_steps]
     if baseline:
@@ -132,7 +132,7 @@ def _run_in_processes(dataset, plans, runs, iterations, out_dir, resume, device,
     iteration) and its error is raised here.
     """
     context = multiprocessing.get_context('spawn')
-    threads = max(1, (os.cpu_count() or 1) // jobs)
+    threads = max(1, usable_cores() // jobs)
     with context.Manager() as manager, context.Pool(
             jobs, initializer=limit_threads, initargs=(threads,)) as pool:
         rows = manager.Queue()
