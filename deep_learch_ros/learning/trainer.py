@@ -216,6 +216,17 @@ def resolve_device(name: str) -> torch.device:
     return torch.device(name)
 
 
+def memory_format_for(device: torch.device) -> torch.memory_format:
+    """
+    The networks' memory layout on ``device``: channels-last on CPU, else PyTorch's.
+
+    Channels-last convolutions: 1.2 to 1.4x an eager step on CPU, compiled the same.
+    Every network placed on a device takes it (the trainer's, one read from a
+    checkpoint): on some CPUs the two layouts' kernels round differently.
+    """
+    return torch.channels_last if device.type == 'cpu' else torch.contiguous_format
+
+
 class _Split:
     """
     One side of the split: its scenes, network inputs and margin maps.
@@ -260,9 +271,7 @@ class LearchTrainer:
         # call): 1.5 to 1.7x a step on CPU (docs/results/scale.md), seconds to compile.
         self.regression_loss = (torch.compile(masked_regression_loss, dynamic=False)
                                 if compile_projection else masked_regression_loss)
-        # channels-last convolutions: 1.2 to 1.4x an eager step on CPU, compiled the same
-        self.memory_format = (torch.channels_last if self.device.type == 'cpu'
-                              else torch.contiguous_format)
+        self.memory_format = memory_format_for(self.device)
         self._margin_cache = {}
         size = dataset.occupancy.shape[1]
         if dataset.occupancy.shape[2] != size:
@@ -595,4 +604,5 @@ def network_from_checkpoint(state: dict, size: int, device: str = 'cpu'):
     except (RuntimeError, KeyError, TypeError) as exc:
         raise CheckpointError(f'the checkpoint weights do not fit a {config.model} network '
                               f'({str(exc).splitlines()[0][:150]})')
-    return net.to(resolve_device(device)).eval(), config
+    device = resolve_device(device)
+    return net.to(device, memory_format=memory_format_for(device)).eval(), config
