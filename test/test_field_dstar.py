@@ -381,6 +381,69 @@ def test_a_search_stopped_early_gives_the_full_search_path(stop_margin):
     assert compared > 100
 
 
+def _closed_values(padded, start, goal, focus):
+    """Run one search to the end in key order value + focus * distance to start."""
+    from deep_learch_ros.planning.field_dstar import (_search_begin, _search_expand,
+                                                      new_workspace)
+    work = new_workspace(padded.shape[0] - 2, padded.shape[1] - 2)
+    size = _search_begin(padded, *goal, work, *start, focus)
+    _search_expand(padded, work, size, *start, np.inf)
+    return work[1].copy(), work[2].copy()
+
+
+def test_the_focused_search_closes_every_node_with_dijkstras_value():
+    """
+    A*'s order (FOCUS times the smallest cost) gives Dijkstra's values, bit for bit.
+
+    Random maps with obstacles, costs from near-uniform to a 200:1 range, ends
+    on nodes and inside cells; the reference is the search in value order. A
+    focus of twice the smallest cost breaks the bound FOCUS keeps (a neighbour
+    a value is computed from can then close after the node): some value differs.
+    """
+    from deep_learch_ros.planning.field_dstar import FOCUS, search_values
+    from deep_learch_ros.planning.geometry import pad_cost
+    rng = np.random.default_rng(11)
+    broken = 0
+    for trial in range(60):
+        h, w = (int(v) for v in rng.integers(5, 36, 2))
+        cost = rng.uniform(0.5, float(rng.choice([0.6, 10.0, 100.0])), (h, w))
+        cost[rng.random((h, w)) < rng.choice([0.0, 0.15, 0.3])] = np.inf
+        padded = pad_cost(cost)
+        start, goal = rng.uniform(0, w, 2) * [1, h / w], rng.uniform(0, w, 2) * [1, h / w]
+        if trial % 4 == 0:
+            start, goal = np.floor(start), np.floor(goal)
+        dijkstra = search_values(padded, *goal).ravel()
+        low = cost[np.isfinite(cost)].min()
+        values, _ = _closed_values(padded, start, goal, FOCUS * low)
+        np.testing.assert_array_equal(values, dijkstra)
+        too_much, _ = _closed_values(padded, start, goal, 2.0 * low)
+        broken += not np.array_equal(too_much, dijkstra)
+    assert broken > 10
+
+
+def test_the_focused_single_plan_closes_fewer_nodes_on_open_ground():
+    """On a uniform map a short plan's search stops after a fraction of the nodes."""
+    from deep_learch_ros.planning.field_dstar import (_extract, _search_begin, _search_expand,
+                                                      new_workspace)
+    from deep_learch_ros.planning.geometry import pad_cost
+    padded = pad_cost(np.ones((64, 64)))
+    closed = {}
+    for focus in (0.0, 0.5):
+        work = new_workspace(64, 64)
+        size = _search_begin(padded, 40.0, 40.0, work, 20.0, 20.0, focus)
+        _search_expand(padded, work, size, 20.0, 20.0, 5 * (1 + focus))
+        closed[focus] = int(work[2].sum()) - 4 * 66     # less the closed border ring
+        out = np.empty((1000, 2))
+        n, _, status = _extract(padded, work[1].reshape(67, 67), 20.0, 20.0, 40.0, 40.0, out)
+        assert status == 0
+        np.testing.assert_allclose(out[[0, n - 1]], [[20, 20], [40, 40]])
+    # Dijkstra's order closes the disc of radius |start - goal| + 5 round the goal
+    # (pi 33.3^2, about 3,480 nodes, less what lies beyond x, y = 64: about 2,700);
+    # A*'s an oval about the segment: well under.
+    assert closed[0.0] > 2500
+    assert closed[0.5] < 0.6 * closed[0.0]
+
+
 # ------------------------------------------------------- diagonal walls are walls
 WALLS = [{'direction': d, 'steep': s, 'transpose': t} for d in (1, -1) for s in (1, 2)
          for t in (False, True)]

@@ -59,6 +59,15 @@ SEED_RADIUS = 4
 # A single plan's search stops this many times the largest cell cost beyond the
 # start's value (see _plan_one; the result does not depend on it, the time does).
 STOP_MARGIN = 5.0
+# A single plan's search orders its nodes by value plus FOCUS times the smallest
+# cell cost times the distance to the start (A*'s order), so it reaches the start
+# having expanded fewer nodes, and closes each node with the value Dijkstra's order
+# gives, bit for bit. That holds while every neighbour a node's value is computed
+# from closes before it: the value's rise over that neighbour, c_min times at least
+# 1 for an axis move, sqrt(2) for a diagonal one, 0.586 for the axis end of a
+# crossing (r + e - f in compute_cost) and 1 for its diagonal end, must exceed the
+# key's distance term's fall, FOCUS times c_min times 1 or sqrt(2): FOCUS < 0.586.
+FOCUS = 0.5
 
 # Status codes of the compiled planner.
 OK = 0
@@ -228,14 +237,16 @@ def new_workspace(h, w):
     """
     Arrays one search on an [H, W] map needs; reuse them across searches.
 
-    (key, value, closed, heap keys, heap items, cells): the last holds the padded
-    cost map in the nodes' row stride (see :func:`_search_begin`).
+    (key, value, closed, heap keys, heap items, cells, focus terms): ``cells``
+    holds the padded cost map in the nodes' row stride, ``focus terms`` what each
+    node's heap key adds to its value (see :func:`_search_begin`).
     """
     n_nodes = (h + 3) * (w + 3)
     # Each node is pushed at most once per neighbour's expansion, plus seeds.
     cap = 9 * n_nodes + 16
     return (np.empty(n_nodes), np.empty(n_nodes), np.empty(n_nodes, dtype=np.bool_),
-            np.empty(cap), np.empty(cap, dtype=np.int64), np.empty(n_nodes))
+            np.empty(cap), np.empty(cap, dtype=np.int64), np.empty(n_nodes),
+            np.empty(n_nodes))
 
 
 @numba.njit(cache=True, nogil=True)
@@ -259,18 +270,30 @@ def search_into(padded, gx, gy, work):
     Returns the flat values [(H + 3) * (W + 3)], a view of ``work`` that the
     next search overwrites.
     """
-    size = _search_begin(padded, gx, gy, work)
+    size = _search_begin(padded, gx, gy, work, 0.0, 0.0, 0.0)
     _search_expand(padded, work, size, 0.0, 0.0, np.inf)
     return work[1]
 
 
 @numba.njit(cache=True, nogil=True)
-def _search_begin(padded, gx, gy, work):
-    """Reset ``work`` and seed the nodes around the goal; returns the heap size."""
+def _search_begin(padded, gx, gy, work, sx, sy, focus):
+    """
+    Reset ``work`` and seed the nodes around the goal; returns the heap size.
+
+    A node's heap key is its value plus ``focus`` times its distance to the start
+    (sx, sy): that term is computed here, once a node, for :func:`_search_expand`.
+    """
     h = padded.shape[0] - 2
     w = padded.shape[1] - 2
     nw = w + 3
-    key, value, closed, heap_keys, heap_items, cells = work
+    key, value, closed, heap_keys, heap_items, cells, ahead = work
+    ahead[:] = 0.0
+    if focus > 0.0:
+        for i in range(h + 1):
+            dy = i - sy
+            for j in range(w + 1):
+                dx = j - sx
+                ahead[(i + 1) * nw + j + 1] = focus * math.sqrt(dx * dx + dy * dy)
     key[:] = np.inf
     value[:] = np.inf
     closed[:] = False
@@ -300,25 +323,27 @@ def _search_begin(padded, gx, gy, work):
             node = (i + 1) * nw + (j + 1)
             if v < key[node] and not closed[node]:
                 key[node] = v
-                size = _heap_push(heap_keys, heap_items, size, v, node)
+                size = _heap_push(heap_keys, heap_items, size, v + ahead[node], node)
     return size
 
 
 @numba.njit(cache=True, nogil=True)
 def _search_expand(padded, work, size, sx, sy, margin):
     """
-    Expand nodes in order of value; returns the heap size left (0: exhausted).
+    Expand nodes in order of key; returns the heap size left (0: exhausted).
 
-    With a finite ``margin``, stop once the next value exceeds the first value
-    closed among the corners of the cells around the start (sx, sy) by more
-    than ``margin``: values closed so far are final (Dijkstra order), and the
-    heap is left as it is, so a later call with ``margin = inf`` finishes the
-    same search.
+    A node's key is its value plus the focus term :func:`_search_begin` set (0:
+    Dijkstra's order; :data:`FOCUS` times the smallest cell cost times the
+    distance to the start (sx, sy): A*'s, which closes every node with the same
+    value, bit for bit). With a finite ``margin``, stop once the next key exceeds
+    the first key closed among the corners of the cells around the start by
+    more than ``margin``: values closed so far are final, and the heap is left as
+    it is, so a later call with ``margin = inf`` finishes the same search.
     """
     h = padded.shape[0] - 2
     w = padded.shape[1] - 2
     nw = w + 3
-    key, value, closed, heap_keys, heap_items, cells = work
+    key, value, closed, heap_keys, heap_items, cells, ahead = work
     limit = np.inf
     r0, r1, c0, c1 = _touching_cells(sx, sy, h, w)
 
@@ -341,10 +366,11 @@ def _search_expand(padded, work, size, sx, sy, margin):
         if heap_keys[0] > limit:
             return size
         k_top, node, size = _heap_pop(heap_keys, heap_items, size)
-        if closed[node] or k_top > key[node]:
+        # A node's entries after its first (smallest key) are stale: skipped here.
+        if closed[node]:
             continue
         closed[node] = True
-        value[node] = k_top
+        value[node] = key[node]
         if limit == np.inf and margin < np.inf:
             ni = node // nw
             nj = node - ni * nw
@@ -371,7 +397,7 @@ def _search_expand(padded, work, size, sx, sy, margin):
                     best = v
             if best < key[s]:
                 key[s] = best
-                size = _heap_push(heap_keys, heap_items, size, best, s)
+                size = _heap_push(heap_keys, heap_items, size, best + ahead[s], s)
     return 0
 
 
@@ -709,13 +735,15 @@ def descend_path(padded, values, sx, sy, gx, gy, out):
 
 
 @numba.njit(cache=True, nogil=True)
-def _largest_finite(padded):
-    """Return the largest finite cost of the map (0 if there is none)."""
+def _finite_range(padded):
+    """Return the smallest and largest finite cost of the map ((0, 0) if there is none)."""
+    low = np.inf
     top = 0.0
     for v in padded.ravel():
-        if v < np.inf and v > top:
-            top = v
-    return top
+        if v < np.inf:
+            top = max(top, v)
+            low = min(low, v)
+    return (low, top) if low < np.inf else (0.0, 0.0)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -732,15 +760,19 @@ def _plan_one(padded, sx, sy, gx, gy, out, work, stop_margin=STOP_MARGIN):
     """
     Search and extraction for one problem: (n_points, value, cost, status).
 
-    The search stops a margin beyond the start's value (``stop_margin`` times
-    the largest finite cost); the path is extracted from the values closed so
-    far. If extraction may have read a value the search had not finished, the
-    search runs to the end and the path is extracted again, so the result is
-    always the full search's.
+    The search runs in A*'s order towards the start (``FOCUS``) and stops a
+    margin beyond the start's key (``stop_margin`` times the largest finite
+    cost plus the focus); the path is extracted from the values closed so far.
+    If extraction may have read a value the search had not finished, the search
+    runs to the end and the path is extracted again, so the result is always
+    the full search's.
     """
-    size = _search_begin(padded, gx, gy, work)
-    margin = stop_margin * _largest_finite(padded)
-    size = _search_expand(padded, work, size, sx, sy, margin)
+    low, top = _finite_range(padded)
+    focus = FOCUS * low
+    size = _search_begin(padded, gx, gy, work, sx, sy, focus)
+    # Behind the start a key grows by up to the cost plus ``focus`` a cell: the
+    # margin covers what extraction reads there as it did in Dijkstra's order.
+    size = _search_expand(padded, work, size, sx, sy, stop_margin * (top + focus))
     values = work[1].reshape(padded.shape[0] + 1, padded.shape[1] + 1)
     n, value, status = _extract(padded, values, sx, sy, gx, gy, out)
     if size > 0 and (status != OK or not _reads_are_final(padded, work[2], out[:n])):
