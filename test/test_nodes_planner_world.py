@@ -64,9 +64,12 @@ def test_planner_answers_like_the_core_planner_on_a_latched_map(graph, cost_valu
     client = pub_node.create_client(GetPlan, 'get_plan')
     cost = values_to_cost(cost_values)
     rng = np.random.default_rng(1)
-    for _ in range(5):
-        start = rng.uniform(0, 1, 2) * (24, 20)
-        goal = rng.uniform(0, 1, 2) * (24, 20)
+    # Random pairs, then a long plan and a short one: the planner refills the
+    # PoseStamped objects of its last reply, so a reply must hold its own poses alone.
+    pairs = [rng.uniform(0, 1, (2, 2)) * (24, 20) for _ in range(5)]
+    pairs += [np.array([(0.5, 0.5), (23.5, 19.5)]), np.array([(12.5, 1.5), (13.5, 2.5)])]
+    lengths = []
+    for start, goal in pairs:
         if not (np.isfinite(cost[int(start[1]), int(start[0])])
                 and np.isfinite(cost[int(goal[1]), int(goal[0])])):
             continue
@@ -77,6 +80,16 @@ def test_planner_answers_like_the_core_planner_on_a_latched_map(graph, cost_valu
         np.testing.assert_allclose(got, ORIGIN + RESOLUTION * expected.path, atol=1e-9)
         assert answer.plan.header.frame_id == 'map'
         assert answer.plan.header.stamp == stamp
+        # Each pose faces from its neighbour before to its neighbour after.
+        n = len(got)
+        along = (got[np.minimum(np.arange(1, n + 1), n - 1)]
+                 - got[np.maximum(np.arange(-1, n - 1), 0)])
+        quat = np.array([(p.pose.orientation.z, p.pose.orientation.w) for p in answer.plan.poses])
+        np.testing.assert_allclose(quat, np.c_[np.sin(0.5 * np.arctan2(along[:, 1], along[:, 0])),
+                                               np.cos(0.5 * np.arctan2(along[:, 1], along[:, 0]))],
+                                   atol=1e-12)
+        lengths.append(n)
+    assert lengths[-1] < lengths[-2] and len(lengths) >= 4
 
 
 def _lifecycle(graph, client_node, node_name):

@@ -122,8 +122,15 @@ def make_pose(x: float, y: float, frame_id: str = 'map', stamp: Time = None) -> 
     return pose
 
 
-def make_path(points_m: np.ndarray, frame_id: str, stamp: Time) -> Path:
-    """Return a nav_msgs/Path through points [n, 2] in metres, poses facing along it."""
+def make_path(points_m: np.ndarray, frame_id: str, stamp: Time, pool: list = None) -> Path:
+    """
+    Return a nav_msgs/Path through points [n, 2] in metres, poses facing along it.
+
+    ``pool``: PoseStamped objects to fill instead of making new ones (most of the
+    cost: about 6 us a pose), grown as needed. The Path built from it before is
+    overwritten, so pass one only where that Path is already serialised: a
+    service reply is, once the callback that built it has returned.
+    """
     msg = Path()
     msg.header.frame_id = frame_id
     msg.header.stamp = stamp
@@ -134,13 +141,14 @@ def make_path(points_m: np.ndarray, frame_id: str, stamp: Time) -> Path:
     ahead = points_m[np.minimum(np.arange(1, n + 1), n - 1)]
     behind = points_m[np.maximum(np.arange(-1, n - 1), 0)]
     half = 0.5 * np.arctan2(ahead[:, 1] - behind[:, 1], ahead[:, 0] - behind[:, 0])
-    poses = []
+    poses = [] if pool is None else pool
+    while len(poses) < n:
+        poses.append(PoseStamped())
     # Plain floats, one loop, each nested message fetched once: rclpy's property
-    # getters and setters are the cost (about 7 us a pose).
+    # getters and setters are the rest of the cost.
     header = msg.header
-    for x, y, qz, qw in zip(points_m[:, 0].tolist(), points_m[:, 1].tolist(),
-                            np.sin(half).tolist(), np.cos(half).tolist()):
-        stamped = PoseStamped()
+    for stamped, x, y, qz, qw in zip(poses, points_m[:, 0].tolist(), points_m[:, 1].tolist(),
+                                     np.sin(half).tolist(), np.cos(half).tolist()):
         stamped.header = header
         pose = stamped.pose
         position, orientation = pose.position, pose.orientation
@@ -148,8 +156,7 @@ def make_path(points_m: np.ndarray, frame_id: str, stamp: Time) -> Path:
         position.y = y
         orientation.z = qz
         orientation.w = qw
-        poses.append(stamped)
-    msg.poses = poses
+    msg.poses = poses[:n]
     return msg
 
 
