@@ -17,9 +17,9 @@ from deep_learch_ros.learning.functional_gradient import (margin_map, margin_map
 from deep_learch_ros.learning.metrics import evaluate, path_distances, rank_correlation
 from deep_learch_ros.learning.networks import (build_network, GridSizeError, NETWORKS,
                                                replicate_pad)
-from deep_learch_ros.learning.trainer import (add_penalty_gradients, LearchTrainer,
-                                              network_from_checkpoint, resolve_device,
-                                              TrainConfig)
+from deep_learch_ros.learning.trainer import (add_penalty_gradients, bfloat16_is_emulated,
+                                              LearchTrainer, network_from_checkpoint,
+                                              resolve_device, TrainConfig)
 from deep_learch_ros.worlds import DemoParams, generate_dataset, save_dataset
 from deep_learch_ros.worlds.generate import params_with
 from deep_learch_ros.worlds.occupancy import OCCUPIED
@@ -167,6 +167,40 @@ def test_replicate_pad_is_torch_replicate_padding():
     for pad in (1, 2, 4, 8):
         expected = torch.nn.functional.pad(x, (pad,) * 4, mode='replicate')
         assert torch.equal(replicate_pad(x, pad), expected)
+
+
+@pytest.mark.parametrize('dilated', [False, True])
+def test_free_padding_sees_the_map_on_an_endless_free_plane(dilated):
+    """
+    ``padding='free'``: each cell's cost is what the network gives it on a wider map.
+
+    The reference embeds the map in a larger grid of free space (zeros in every
+    channel) and crops; with replicate padding an obstacle on the edge is extended
+    beyond it, so a free cell beside it costs what it would beside a longer wall.
+    """
+    torch.manual_seed(3)
+    layers = 6 if dilated else 4
+    reach = 18 if dilated else 4
+    net = build_network('conv_only', 3, 32, 8, dilated=dilated, layers=layers,
+                        padding='free').eval()
+    x = torch.zeros(3, 3, 32, 32)
+    x[0, 0, 0:3, 10:13] = 1                 # an obstacle on the edge
+    x[1, 0, 14:18, 14:18] = 1               # one in the middle
+    x[2, 1, :, 20:] = 1                     # unknown cells to the edge
+    big = torch.zeros(3, 3, 32 + 2 * reach + 6, 32 + 2 * reach + 6)
+    big[..., reach + 3:reach + 35, reach + 3:reach + 35] = x
+    with torch.no_grad():
+        costs = net(x)
+        expected = net(big)[:, reach + 3:reach + 35, reach + 3:reach + 35]
+        assert costs.shape == (3, 32, 32)
+        torch.testing.assert_close(costs, expected, rtol=1e-5, atol=1e-6)
+        if not dilated:     # nothing but free space within 4 cells of a corner: the far field
+            assert float(costs[1, 0, 0]) == pytest.approx(float(costs[1, 31, 31]), abs=1e-6)
+        replicate = build_network('conv_only', 3, 32, 8, dilated=dilated, layers=layers)
+        replicate.load_state_dict(net.state_dict())
+        assert not torch.allclose(replicate.eval()(x)[0], expected[0], atol=1e-3)
+    with pytest.raises(ValueError, match="conv_only's alone"):
+        build_network('conv_deconv', 3, 32, 8, padding='free')
 
 
 @pytest.mark.skipif(shutil.which('g++') is None and shutil.which('c++') is None,
@@ -480,6 +514,32 @@ def test_invalid_settings_are_refused():
         TrainConfig.from_dict({'etaa': 1})
 
 
+def test_bfloat16_on_a_cpu_without_it_is_said_to_be_emulated(tmp_path):
+    """
+    Where the CPU lacks bfloat16 arithmetic, asking for it trains, with one warning line.
+
+    The CPU's own flags (Linux's /proc/cpuinfo: avx512_bf16, amx_bf16) are the
+    reference; without the file the test stops there.
+    """
+    try:
+        with open('/proc/cpuinfo') as f:
+            flags = {w for line in f if line.startswith('flags') for w in line.split()}
+    except OSError:
+        pytest.skip('no /proc/cpuinfo to read the CPU flags from')
+    native = bool(flags & {'avx512_bf16', 'amx_bf16'})
+    assert bfloat16_is_emulated(torch.device('cpu')) == (not native)
+    assert not bfloat16_is_emulated(torch.device('cuda'))
+    data = tmp_path / 'set.npz'
+    save_dataset(small_dataset(n=8, demos=3), data)
+    proc = subprocess.run([str(BIN), 'train', '--data', str(data), '--model', 'conv_only',
+                           '--inner-steps', '2', '--iterations', '1', '--width', '4',
+                           '--precision', 'bfloat16', '--out', str(tmp_path / 'run')],
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    warned = [line for line in proc.stderr.splitlines() if 'bfloat16 is emulated' in line]
+    assert len(warned) == (0 if native else 1)
+
+
 def test_train_and_evaluate_on_the_command_line(tmp_path):
     data = tmp_path / 'set.npz'
     save_dataset(small_dataset(), data)
@@ -489,6 +549,7 @@ def test_train_and_evaluate_on_the_command_line(tmp_path):
                            '--baseline', 'single_step', '--out', str(out), '--device', 'cpu'],
                           capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr
+    assert 'bfloat16' not in proc.stderr
     lines = (out / 'metrics.csv').read_text().splitlines()
     assert lines[0].startswith('run,inner_steps,iteration')
     assert len(lines) == 1 + 3 * 3

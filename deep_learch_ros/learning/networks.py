@@ -20,7 +20,9 @@ layer's output ``z`` becomes ``softplus(z) + floor``, a cost never below
 
 Convolutions pad with ``padding='replicate'`` (the default): with zeros, the
 hidden layers see a border unlike any free space and the learned map carries
-a frame along the map's edge; ``'zeros'`` is PyTorch's default. Under
+a frame along the map's edge; ``'zeros'`` is PyTorch's default. ``'free'``
+(``conv_only``): the map's outside is free space, as the true cost has it,
+where replicate extends an obstacle that touches the edge beyond it. Under
 ``torch.compile`` the replicated border is built by concatenating edge rows
 and columns (:func:`replicate_pad`): Inductor's lowering of PyTorch's own
 replication-pad backward fails on these graphs (torch 2.13, CPU).
@@ -37,7 +39,7 @@ import torch.nn.functional as F
 
 NETWORKS = ('conv_only', 'conv_deconv', 'conv_deconv_linear')
 UPSAMPLING = ('resize', 'deconv')
-PADDINGS = ('replicate', 'zeros')
+PADDINGS = ('replicate', 'zeros', 'free')
 #: The dilations of ``conv_only``'s six convolutions when ``dilated``.
 DILATIONS = (1, 2, 4, 8, 2, 1)
 
@@ -132,20 +134,29 @@ class ConvOnly(CostNetwork):
     """``layers`` 3x3 convolutions (six in the paper), resolution constant."""
 
     def __init__(self, in_channels: int, width: int = 32, floor: float = 0.05,
-                 head: str = 'softplus', dilated: bool = False, layers: int = 6):
+                 head: str = 'softplus', dilated: bool = False, layers: int = 6,
+                 outside_free: bool = False):
         super().__init__(floor, head)
         problems = conv_only_problems(layers, dilated)
         if problems:
             raise ValueError('; '.join(problems))
         dil = DILATIONS if dilated else (1,) * layers
-        convs = [_block(Conv2d(in_channels, width, 3, padding=dil[0], dilation=dil[0]),
-                        width)]
-        convs += [_block(Conv2d(width, width, 3, padding=d, dilation=d), width)
-                  for d in dil[1:-1]]
-        convs += [Conv2d(width, 1, 3, padding=dil[-1], dilation=dil[-1])]
+        # outside_free: the input is padded once by the field's reach with free cells and
+        # the convolutions pad nothing, so every cell sees what lies within its field, the
+        # map's outside as free space (as the true cost has it), and the output is H x W.
+        self.outside = sum(dil) if outside_free else 0
+
+        def conv(c_in, c_out, d):
+            return Conv2d(c_in, c_out, 3, padding=0 if outside_free else d, dilation=d)
+        convs = [_block(conv(in_channels, width, dil[0]), width)]
+        convs += [_block(conv(width, width, d), width) for d in dil[1:-1]]
+        convs += [conv(width, 1, dil[-1])]
         self.net = nn.Sequential(*convs)
 
     def body(self, x):
+        if self.outside:
+            # Free space is zero in every input channel (learning.encoding).
+            x = F.pad(x, (self.outside,) * 4)
         return self.net(x)
 
 
@@ -219,12 +230,15 @@ def build_network(name: str, in_channels: int, size: int, width: int = 32,
 
     ``upsample`` applies to the two encoder-decoders, ``dilated`` and
     ``layers`` to ``conv_only``, ``padding`` (one of :data:`PADDINGS`) to every convolution
-    that pads.
+    that pads; ``'free'`` (``conv_only`` alone) pads the input instead, with free space.
     """
     if padding not in PADDINGS:
         raise ValueError(f'padding must be one of {", ".join(PADDINGS)}, got {padding!r}')
+    if padding == 'free' and name != 'conv_only':
+        raise ValueError(f"padding 'free' is conv_only's alone, not {name}'s")
     if name == 'conv_only':
-        net = ConvOnly(in_channels, width, floor, head, dilated, layers)
+        net = ConvOnly(in_channels, width, floor, head, dilated, layers,
+                       outside_free=padding == 'free')
     elif name == 'conv_deconv':
         net = ConvDeconv(in_channels, width, floor, head, upsample)
     elif name == 'conv_deconv_linear':

@@ -71,8 +71,9 @@ class TrainConfig:
     upsample: str = _setting('resize', "the encoder-decoders' 2x upsampling: resize (bilinear, "
                              "then a 3x3 convolution) or the paper's deconv (transposed "
                              'convolution)')
-    padding: str = _setting('replicate', "the convolutions' padding: replicate, or zeros "
-                            "(PyTorch's default, which frames the map's edge)")
+    padding: str = _setting('replicate', "the convolutions' padding: replicate, zeros "
+                            "(PyTorch's default, which frames the map's edge), or free "
+                            "(conv_only: the map's outside as free space)")
     dilated: bool = _setting(False, 'conv_only of six dilated convolutions (receptive field 37 '
                              'cells; with layers 6)')
     layers: int = _setting(4, "conv_only's 3x3 convolutions (receptive field 2 layers + 1 "
@@ -218,7 +219,7 @@ def resolve_device(name: str) -> torch.device:
 
 def memory_format_for(device: torch.device) -> torch.memory_format:
     """
-    The networks' memory layout on ``device``: channels-last on CPU, else PyTorch's.
+    Return the networks' memory layout on ``device``: channels-last on CPU, else PyTorch's.
 
     Channels-last convolutions: 1.2 to 1.4x an eager step on CPU, compiled the same.
     Every network placed on a device takes it (the trainer's, one read from a
@@ -532,6 +533,22 @@ class LearchTrainer:
             raise CheckpointError(f'the checkpoint has a bad generator state ({exc})')
         self.iteration = int(state['iteration'])
         self.history = [dict(row) for row in state['history']]
+
+
+#: What the CLI and the learner say when bfloat16 is asked for where it is emulated.
+EMULATED_BFLOAT16 = ('this CPU has no bfloat16 arithmetic (AVX-512 BF16 or AMX): precision '
+                     'bfloat16 is emulated, about 9x slower a projection step than float32 '
+                     '(267 against 30 ms, measured on a 2-core AMD EPYC with AVX2)')
+
+
+def bfloat16_is_emulated(device: torch.device) -> bool:
+    """Tell whether bfloat16 on ``device`` is a CPU's emulation (no AVX-512 BF16, no AMX)."""
+    if torch.device(device).type != 'cpu':
+        return False
+    try:
+        return not (torch.cpu._is_avx512_bf16_supported() or torch.cpu._is_amx_tile_supported())
+    except AttributeError:          # a torch that cannot tell: say nothing
+        return False
 
 
 def projection_autocast(device: torch.device, precision: str):
