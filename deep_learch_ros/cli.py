@@ -193,7 +193,7 @@ def cmd_train(args) -> int:
     from .learning.checkpoint import CheckpointError
     from .learning.experiment import run_experiment
     from .learning.networks import GridSizeError
-    from .learning.trainer import resolve_device
+    from .learning.trainer import bfloat16_is_emulated, EMULATED_BFLOAT16, resolve_device
     dataset = _load_dataset(args.data)
     inner_steps = getattr(args, 'inner_steps', None)
     if inner_steps is not None:
@@ -206,6 +206,8 @@ def cmd_train(args) -> int:
         device = str(resolve_device(args.device))
     except ValueError as exc:
         raise CommandError(str(exc))
+    if config.precision == 'bfloat16' and bfloat16_is_emulated(device):
+        print(f'deep-learch train: warning: {EMULATED_BFLOAT16}', file=sys.stderr)
     total = args.iterations * (len(inner_steps) + bool(args.baseline))
     bar = tqdm(total=total, desc='LEARCH iterations', unit='it')
 

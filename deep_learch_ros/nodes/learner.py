@@ -49,7 +49,9 @@ from .training_protocol import Step
 from ..learning.checkpoint import CheckpointError, load_checkpoint
 from ..learning.costmaps import planning_costs
 from ..learning.online import Saved, Trained
-from ..learning.trainer import network_from_checkpoint, predict_costs, TrainConfig
+from ..learning.trainer import (bfloat16_is_emulated, EMULATED_BFLOAT16,
+                                network_from_checkpoint, predict_costs, resolve_device,
+                                TrainConfig)
 from ..planning.ray_planner import check_address
 
 # The node's defaults, as in config/deep_learch.yaml: online, scenes keep arriving:
@@ -182,7 +184,14 @@ class LearnerNode(LifecycleNode):
         if changes:
             self.config = replace(self.config, **changes)
             self._config_changed = True
+            if changes.get('precision') == 'bfloat16':
+                self._warn_if_emulated()
         self.buffer.set_limits(**{p.name: p.value for p in params if p.name in BUFFER_LIMITS})
+
+    def _warn_if_emulated(self) -> None:
+        device = self.get_parameter('device').value
+        if device != 'cuda' and bfloat16_is_emulated(resolve_device(device)):
+            self.get_logger().warning(EMULATED_BFLOAT16)
 
     # ------------------------------------------------------------ lifecycle
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -201,6 +210,8 @@ class LearnerNode(LifecycleNode):
                                       DEMONSTRATIONS, raw=True)),
             (self.destroy_service, self.create_service(Trigger, '~/save', self._on_save))]
         self._trainer.start(asdict(self.config))
+        if self.config.precision == 'bfloat16':
+            self._warn_if_emulated()
         self.state = 'configured: waiting to be activated'
         return TransitionCallbackReturn.SUCCESS
 
