@@ -1,6 +1,6 @@
 """ROS graph figures: GetPlan round trips, demonstration ingestion, learned-map latency.
 
-Usage: python bench/ros_graph.py [--requests 300] [--demos 10000]
+Usage: python bench/ros_graph.py [--requests 300] [--demos 10000] [--get-plan-only N]
                                  [--out bench/results/ros_graph.json]
 
 The planner and the learner run as they do for users: separate processes started from
@@ -195,29 +195,38 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--requests', type=int, default=300)
     parser.add_argument('--demos', type=int, default=10000)
+    parser.add_argument('--get-plan-only', type=int, default=0, metavar='N',
+                        help='time only GetPlan, N rounds of --requests against one '
+                        'planner process each (the first warms it), and print each')
     parser.add_argument('--out', default=default_out('ros_graph'))
     args = parser.parse_args(argv)
     rclpy.init()
     os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
     log = open(os.path.splitext(args.out)[0] + '_nodes.log', 'w')
+    learner, rounds = None, []
     try:
-        plans = get_plan_round_trips(args.requests, log)
-        print(f'GetPlan 128x128: p50 {plans["p50_ms"]:.2f} ms, p99 {plans["p99_ms"]:.2f} ms '
-              f'over {plans["requests"]} requests (goal: p50 under 10 ms); the core '
-              f'planner alone: p50 {plans["core_plan_p50_ms"]:.2f} ms')
-        learner = learner_figures(args.demos, log)
-        for name in ('idle', 'training'):
+        for _ in range(max(args.get_plan_only, 1)):
+            plans = get_plan_round_trips(args.requests, log)
+            rounds.append(plans)
+            print(f'GetPlan 128x128: p50 {plans["p50_ms"]:.2f} ms, p99 {plans["p99_ms"]:.2f} '
+                  f'ms over {plans["requests"]} requests (goal: p50 under 5 ms); the core '
+                  f'planner alone: p50 {plans["core_plan_p50_ms"]:.2f} ms', flush=True)
+        if not args.get_plan_only:
+            learner = learner_figures(args.demos, log)
+        for name in ('idle', 'training') if learner else ():
             r = learner[name]
             print(f'learner {name}: {r["received"]} of {learner["demonstrations_sent"]} '
                   f'demonstrations in {r["ingest_seconds"]:.2f} s = {r["per_second"]:.0f}/s '
                   f'(published in {r["publish_seconds"]:.2f} s)')
-        print(f'trained meanwhile: {learner["trained_meanwhile"]} (goal: 2,000/s, none lost)')
-        print(f'end of iteration to learned_costmap at a subscriber: '
-              f'{", ".join(f"{v:.1f}" for v in learner["learned_map_latency_ms"])} ms')
+        if learner:
+            print(f'trained meanwhile: {learner["trained_meanwhile"]} (goal: 2,000/s, '
+                  'none lost)')
+            print(f'end of iteration to learned_costmap at a subscriber: '
+                  f'{", ".join(f"{v:.1f}" for v in learner["learned_map_latency_ms"])} ms')
     finally:
         rclpy.shutdown()
         log.close()
-    report = {'get_plan': plans, 'learner': learner}
+    report = {'get_plan': plans, 'get_plan_rounds': rounds, 'learner': learner}
     write_report(args.out, report)
 
 

@@ -1,0 +1,90 @@
+"""
+Two versions of the planner timed in one process, plan by plan, interleaved.
+
+Usage: python bench/planner_ab.py BEFORE_TREE [AFTER_TREE] [--repeats 15] [--pairs 150]
+
+Each tree's ``deep_learch_ros/planning`` package (self-contained: relative imports
+only) is copied into a temporary folder under its own name and imported, so both
+are compiled by numba and timed in the same process, one plan of each in turn: on a
+shared, noisy machine the ratio then holds where two separate runs drift apart.
+AFTER_TREE defaults to this checkout. One core (numba's threads set to 1).
+
+Problems: corner to corner on random 1..10 costs (128x128 and 256x256, the case of
+bench/planner.py), random pairs on a random 1..9 128x128 map (GetPlan's bench map)
+and random pairs on a uniform 96x96 map. Prints medians and after / before.
+"""
+
+import argparse
+import importlib
+import os
+import shutil
+import statistics
+import sys
+import tempfile
+import time
+
+import numba
+import numpy as np
+
+
+def load_planning(tree: str, name: str, into: str):
+    """Import ``tree``'s planning package as module ``name`` (a copy in ``into``)."""
+    source = os.path.join(tree, 'deep_learch_ros', 'planning')
+    if not os.path.isfile(os.path.join(source, 'field_dstar.py')):
+        raise SystemExit(f'planner_ab: no deep_learch_ros/planning in {tree}')
+    shutil.copytree(source, os.path.join(into, name),
+                    ignore=shutil.ignore_patterns('__pycache__'))
+    return importlib.import_module(name)
+
+
+def problems(rng, pairs: int, repeats: int):
+    """Return [(label, [(cost, start, goal)], nodes or None)]: the cases timed."""
+    cases = []
+    for size in (128, 256):
+        cost = rng.uniform(1.0, 10.0, (size, size))
+        cases.append((f'{size}x{size} corner to corner, ns a node',
+                      [(cost, (0, 0), (size, size))] * repeats, (size + 1) ** 2))
+    cost = rng.uniform(1.0, 9.0, (128, 128))
+    cases.append(('128x128 random pairs, ms',
+                  [(cost, rng.uniform(0, 128, 2), rng.uniform(0, 128, 2))
+                   for _ in range(pairs)], None))
+    uniform = np.ones((96, 96))
+    cases.append(('96x96 uniform, random pairs, ms',
+                  [(uniform, rng.uniform(0, 96, 2), rng.uniform(0, 96, 2))
+                   for _ in range(pairs)], None))
+    return cases
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
+    parser.add_argument('before')
+    parser.add_argument('after', nargs='?',
+                        default=os.path.join(os.path.dirname(__file__), '..'))
+    parser.add_argument('--repeats', type=int, default=15)
+    parser.add_argument('--pairs', type=int, default=150)
+    parser.add_argument('--seed', type=int, default=0)
+    args = parser.parse_args(argv)
+    numba.set_num_threads(1)
+    with tempfile.TemporaryDirectory() as into:
+        sys.path.insert(0, into)
+        versions = {'before': load_planning(args.before, 'planning_before', into),
+                    'after': load_planning(args.after, 'planning_after', into)}
+        for module in versions.values():          # compile outside the timings
+            module.plan(np.ones((4, 4)), (0, 0), (4, 4))
+        print(f'{"problem":<36} {"before":>8} {"after":>8} {"after/before":>12}')
+        for label, cases, nodes in problems(np.random.default_rng(args.seed), args.pairs,
+                                            args.repeats):
+            times = {name: [] for name in versions}
+            for cost, start, goal in cases:
+                for name, module in versions.items():
+                    t0 = time.perf_counter()
+                    module.plan(cost, start, goal)
+                    times[name].append(time.perf_counter() - t0)
+            scale = 1e9 / nodes if nodes else 1e3
+            med = {name: statistics.median(t) * scale for name, t in times.items()}
+            print(f'{label:<36} {med["before"]:>8.3g} {med["after"]:>8.3g} '
+                  f'{med["after"] / med["before"]:>12.3f}')
+
+
+if __name__ == '__main__':
+    main()
