@@ -20,7 +20,9 @@ learned row is also evaluated in the paper's all-learned setting (nothing lethal
 with the margin a = 1, s = 2 cells, whatever the training margin),
 ``val_loss_scaled`` (the same for costs rescaled per scene to the true cost's mean:
 scale-free), ``cost_ratio`` (true cost of plans on the cost over the demonstrations'),
-``success_rate`` and ``rank_correlation`` with the true cost. The moving-object set
+``success_rate`` and ``rank_correlation`` with the true cost, and ``edge_excess``
+(:func:`deep_learch_ros.learning.quality.edge_excess`: cells on the map's edge beside an
+obstacle against inner ones, 1 as the truth has it). The moving-object set
 also reports ``ahead_gt_behind``: the share of scenes whose learned cost ahead of
 the object exceeds the cost behind it. The fully observable network is also scored,
 untouched, on ``--other-shapes`` maps of each of three shapes it never saw
@@ -42,7 +44,7 @@ from common import default_out, write_report  # noqa: E402
 from deep_learch_ros.learning.costmaps import reference_costs  # noqa: E402
 from deep_learch_ros.learning.functional_gradient import margin_maps  # noqa: E402
 from deep_learch_ros.learning.metrics import evaluate, untied_rank_ceilings  # noqa: E402
-from deep_learch_ros.learning.quality import ahead_behind_share  # noqa: E402
+from deep_learch_ros.learning.quality import ahead_behind_share, edge_excess  # noqa: E402
 from deep_learch_ros.learning.trainer import (LearchTrainer, predict_costs,  # noqa: E402
                                               TrainConfig)
 from deep_learch_ros.worlds import generate_dataset, KINDS  # noqa: E402
@@ -107,6 +109,8 @@ def rows_for(trainer, kind) -> dict:
                               cfg.augmented_floor, True)
     # The ceiling of the rank correlation for a cost whose values never tie.
     rows['true (ties broken)'] = {'rank_correlation': untied_rank_ceilings(val.data.true_cost)}
+    # The replicate-padding artefact: edge cells beside an obstacle priced above inner ones.
+    rows['learned']['edge_excess'] = edge_excess(learned, val.data.true_cost, val.data.occupancy)
     if kind == 'moving_object':
         rows['learned']['ahead_gt_behind'] = ahead_behind_share(learned, val.data)
         rows['true']['ahead_gt_behind'] = ahead_behind_share(val.data.true_cost, val.data)
@@ -186,7 +190,8 @@ def main(argv=None):
             table[name] = {k: [r[name][k] for r in per_seed] for k in keys}
         report['results'][kind] = {'table': table, 'runs': per_seed}
         print(f'\n{kind}: mean over seeds (min..max)')
-        cols = METRICS + (('ahead_gt_behind',) if kind == 'moving_object' else ())
+        cols = METRICS + ('edge_excess',) + (('ahead_gt_behind',) if kind == 'moving_object'
+                                             else ())
         print(f'{"":24}' + ''.join(f'{c:>22}' for c in cols))
         for name, values in table.items():
             cells = []

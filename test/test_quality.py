@@ -164,3 +164,35 @@ def test_other_shape_maps_are_what_they_say():
     # One-cell walls: no 2x2 block of wall cells inside the maze.
     blocks = wall[:-1, :-1] & wall[1:, :-1] & wall[:-1, 1:] & wall[1:, 1:]
     assert not blocks.any()
+
+
+def test_the_edge_excess_compares_edge_and_inner_cells_beside_obstacles():
+    """
+    1 for the truth at any scale; a known factor where only the edge cells are dearer.
+
+    Two 12x12 scenes with obstacles on the edge and inside, the true cost from the
+    distance transform; the reference values are computed by hand from the masks.
+    """
+    from deep_learch_ros.learning.quality import edge_excess
+    occupancy = np.zeros((2, 12, 12), dtype=np.int8)
+    occupancy[0, 0:3, 4:6] = OCCUPIED           # touches the top edge
+    occupancy[0, 6:8, 6:8] = OCCUPIED           # inside
+    occupancy[1, 5:7, 0:2] = OCCUPIED           # touches the left edge
+    occupancy[1, 3:5, 7:9] = OCCUPIED
+    truth = 1.0 + 3.0 * np.exp(-distance_transform_edt(occupancy != OCCUPIED))
+    truth[occupancy == OCCUPIED] = np.inf
+    assert edge_excess(truth, truth, occupancy) == pytest.approx(1.0)
+    assert edge_excess(7.0 * truth, truth, occupancy) == pytest.approx(1.0)
+    # The free cells of the outer ring with an occupied neighbour, by hand: scene 0
+    # row 0, columns 3 and 6; scene 1 column 0, rows 4 and 7.
+    edge = np.zeros(occupancy.shape, dtype=bool)
+    edge[0, 0, [3, 6]] = True
+    edge[1, [4, 7], 0] = True
+    learned = np.where(edge, 2.0, 1.0) * truth
+    # Each scene's median ratio stays 1 (2 doubled cells of 134 and 136 free): the edge
+    # cells' mean is 2, the inner ones' 1.
+    assert edge_excess(learned, truth, occupancy) == pytest.approx(2.0)
+    # Without an edge cell beside an obstacle there is nothing to compare.
+    inside = np.zeros((1, 12, 12), dtype=np.int8)
+    inside[0, 5:7, 5:7] = OCCUPIED
+    assert np.isnan(edge_excess(np.ones((1, 12, 12)), np.ones((1, 12, 12)), inside))

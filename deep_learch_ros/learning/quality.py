@@ -35,3 +35,46 @@ def ahead_behind_share(costs: np.ndarray, dataset, width: float = 0.08,
             counted += 1
             wins += costs[s][ahead].mean() > costs[s][behind].mean()
     return float(wins / counted) if counted else float('nan')
+
+
+def edge_excess(costs: np.ndarray, true_cost: np.ndarray, occupancy: np.ndarray) -> float:
+    """
+    Return how much dearer, against the truth, cells beside an obstacle are on the map's edge.
+
+    ``costs``, ``true_cost`` [N, H, W], ``occupancy`` int8 [N, H, W]. Per scene the
+    ratio ``costs / true_cost`` on free cells (not occupied, both finite) is divided
+    by its median there (a learned cost's scale is its own); the result is the mean of
+    that ratio over edge cells (the outer ring) with an occupied cell among their 8
+    neighbours, over its mean on interior cells (two cells or more from the edge) with
+    one, pooled over the scenes. 1: an obstacle on the edge is priced as one inside the
+    map; above 1: the edge beside it dearer (what replicate padding does, extending
+    an obstacle that touches the edge beyond it). ``nan`` where a side has no cell.
+    """
+    costs = np.asarray(costs, np.float64)
+    truth = np.asarray(true_cost, np.float64)
+    occupied = np.asarray(occupancy) == OCCUPIED
+    n, h, w = costs.shape
+    padded = np.pad(occupied, ((0, 0), (1, 1), (1, 1)))
+    beside = np.zeros_like(occupied)
+    for di in (-1, 0, 1):
+        for dj in (-1, 0, 1):
+            beside |= padded[:, 1 + di:1 + di + h, 1 + dj:1 + dj + w]
+    free = ~occupied & np.isfinite(costs) & np.isfinite(truth) & (truth > 0)
+    ring = np.ones((h, w), dtype=bool)
+    ring[1:-1, 1:-1] = False
+    inner = np.zeros((h, w), dtype=bool)
+    inner[2:-2, 2:-2] = True
+    edge_sum = edge_n = inner_sum = inner_n = 0.0
+    for s in range(n):
+        if not free[s].any():
+            continue
+        ratio = costs[s] / np.where(free[s], truth[s], 1.0)
+        ratio = ratio / np.median(ratio[free[s]])
+        near = free[s] & beside[s]
+        edge_sum += ratio[near & ring].sum()
+        edge_n += (near & ring).sum()
+        inner_sum += ratio[near & inner].sum()
+        inner_n += (near & inner).sum()
+    if not edge_n or not inner_n:
+        return float('nan')
+    return float((edge_sum / edge_n) / (inner_sum / inner_n))
