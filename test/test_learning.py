@@ -201,6 +201,8 @@ def test_free_padding_sees_the_map_on_an_endless_free_plane(dilated):
         assert not torch.allclose(replicate.eval()(x)[0], expected[0], atol=1e-3)
     with pytest.raises(ValueError, match="conv_only's alone"):
         build_network('conv_deconv', 3, 32, 8, padding='free')
+    with pytest.raises(ValueError, match="padding free is conv_only's alone"):
+        TrainConfig(model='conv_deconv_linear', padding='free')
 
 
 @pytest.mark.skipif(shutil.which('g++') is None and shutil.which('c++') is None,

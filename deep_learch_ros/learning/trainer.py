@@ -136,6 +136,8 @@ class TrainConfig:
         problems += conv_only_problems(self.layers, self.dilated)
         if self.padding not in PADDINGS:
             problems.append(f'padding must be one of {", ".join(PADDINGS)}')
+        elif self.padding == 'free' and self.model != 'conv_only':
+            problems.append("padding free is conv_only's alone")
         if self.upsample not in UPSAMPLING:
             problems.append(f'upsample must be one of {", ".join(UPSAMPLING)}')
         if self.precision not in PRECISIONS:
