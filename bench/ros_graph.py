@@ -213,12 +213,11 @@ def main(argv=None):
                   f'planner alone: p50 {plans["core_plan_p50_ms"]:.2f} ms', flush=True)
         if not args.get_plan_only:
             learner = learner_figures(args.demos, log)
-        for name in ('idle', 'training') if learner else ():
-            r = learner[name]
-            print(f'learner {name}: {r["received"]} of {learner["demonstrations_sent"]} '
-                  f'demonstrations in {r["ingest_seconds"]:.2f} s = {r["per_second"]:.0f}/s '
-                  f'(published in {r["publish_seconds"]:.2f} s)')
-        if learner:
+            for name in ('idle', 'training'):
+                r = learner[name]
+                print(f'learner {name}: {r["received"]} of {learner["demonstrations_sent"]} '
+                      f'demonstrations in {r["ingest_seconds"]:.2f} s = '
+                      f'{r["per_second"]:.0f}/s (published in {r["publish_seconds"]:.2f} s)')
             print(f'trained meanwhile: {learner["trained_meanwhile"]} (goal: 2,000/s, '
                   'none lost)')
             print(f'end of iteration to learned_costmap at a subscriber: '

@@ -1,6 +1,7 @@
 """Scene-specific quality measures beyond :mod:`.metrics`."""
 
 import numpy as np
+from scipy.ndimage import maximum_filter
 
 from ..worlds.occupancy import OCCUPIED
 
@@ -54,11 +55,8 @@ def edge_excess(costs: np.ndarray, true_cost: np.ndarray, occupancy: np.ndarray)
     truth = np.asarray(true_cost, np.float64)
     occupied = np.asarray(occupancy) == OCCUPIED
     n, h, w = costs.shape
-    padded = np.pad(occupied, ((0, 0), (1, 1), (1, 1)))
-    beside = np.zeros_like(occupied)
-    for di in (-1, 0, 1):
-        for dj in (-1, 0, 1):
-            beside |= padded[:, 1 + di:1 + di + h, 1 + dj:1 + dj + w]
+    # An occupied cell among the 8 neighbours (or the cell itself); off the map: none.
+    beside = maximum_filter(occupied, size=(1, 3, 3), mode='constant', cval=False)
     free = ~occupied & np.isfinite(costs) & np.isfinite(truth) & (truth > 0)
     ring = np.ones((h, w), dtype=bool)
     ring[1:-1, 1:-1] = False

@@ -45,6 +45,18 @@ from ..planning.errors import NoPathError, PointOutsideMapError
 REFUSALS = ('inactive', 'tolerance', 'no_map', 'stamp', 'frame', 'planning')
 
 
+class _ReplyPoses(threading.local):
+    """
+    The replies' PoseStamped objects, one list per executor thread, refilled each reply.
+
+    rclpy has sent a thread's last reply before that thread runs another callback, and
+    making new PoseStamped objects is most of the cost of a Path.
+    """
+
+    def __init__(self):
+        self.pool = []
+
+
 class PlannerNode(LifecycleNode):
     """Field D* over the newest (or a cached) cost map."""
 
@@ -69,10 +81,7 @@ class PlannerNode(LifecycleNode):
         self._newest = None
         self._active = False
         self._entities = []                 # what configure made and cleanup destroys
-        # The replies' PoseStamped objects, one list per executor thread, refilled for
-        # each reply: rclpy has sent a thread's last reply before that thread runs
-        # another callback, and making new ones is most of the cost of a Path.
-        self._reply_poses = threading.local()
+        self._reply_poses = _ReplyPoses()
         self.counts = {'maps': 0, 'bad_maps': 0, 'requests': 0, 'answered': 0, 'refused': 0,
                        **{f'refused_{why}': 0 for why in REFUSALS}}
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
@@ -210,8 +219,6 @@ class PlannerNode(LifecycleNode):
         except PlanningError as exc:
             return self._refuse(response, 'planning', self._in_metres(exc, info, points),
                                 routine=isinstance(exc, NoPathError))
-        if not hasattr(self._reply_poses, 'pool'):
-            self._reply_poses.pool = []
         response.plan = make_path(grid_to_metres(msg.info, result.path), frame,
                                   msg.info.map_load_time, pool=self._reply_poses.pool)
         self.counts['answered'] += 1

@@ -56,8 +56,8 @@ _SNAP = 1e-9
 # Points within this many cells of the goal (each axis) may go straight to it:
 # the search seeds those nodes with that segment's exact cost.
 SEED_RADIUS = 4
-# A single plan's search stops this many times the largest cell cost beyond the
-# start's value (see _plan_one; the result does not depend on it, the time does).
+# A single plan's search stops this many times the largest cell cost (plus the focus)
+# beyond the start's key (see _plan_one; the result does not depend on it, the time does).
 STOP_MARGIN = 5.0
 # A single plan's search orders its nodes by value plus FOCUS times the smallest
 # cell cost times the distance to the start (A*'s order), so it reaches the start
