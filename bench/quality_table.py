@@ -13,7 +13,8 @@ import sys
 
 COLUMNS = (('cost_ratio', 'true-cost ratio'), ('success_rate', 'success'),
            ('rank_correlation', 'rank corr.'), ('val_loss', 'LEARCH loss'),
-           ('val_loss_scaled', 'scale-free loss'), ('ahead_gt_behind', 'ahead > behind'))
+           ('val_loss_scaled', 'scale-free loss'), ('edge_excess', 'edge excess'),
+           ('ahead_gt_behind', 'ahead > behind'))
 
 
 def cell(values) -> str:

@@ -52,7 +52,7 @@
     model: conv_only               # conv_only | conv_deconv | conv_deconv_linear
     width: 16
     upsample: resize               # encoder-decoders: resize | deconv (the paper's)
-    padding: replicate             # replicate | zeros | free (conv_only: outside = free space)
+    padding: auto                  # auto (free for conv_only, replicate for the others) | free | replicate | zeros
     dilated: false                 # conv_only: six dilated convolutions (field 37; layers 6)
     layers: 4                      # conv_only: 3x3 convolutions (receptive field 2 layers + 1)
     inner_steps: 100               # K per LEARCH iteration (offline default 500: online,

@@ -196,13 +196,34 @@ def test_free_padding_sees_the_map_on_an_endless_free_plane(dilated):
         torch.testing.assert_close(costs, expected, rtol=1e-5, atol=1e-6)
         if not dilated:     # nothing but free space within 4 cells of a corner: the far field
             assert float(costs[1, 0, 0]) == pytest.approx(float(costs[1, 31, 31]), abs=1e-6)
-        replicate = build_network('conv_only', 3, 32, 8, dilated=dilated, layers=layers)
+        replicate = build_network('conv_only', 3, 32, 8, dilated=dilated, layers=layers,
+                                  padding='replicate')
         replicate.load_state_dict(net.state_dict())
         assert not torch.allclose(replicate.eval()(x)[0], expected[0], atol=1e-3)
+        default = build_network('conv_only', 3, 32, 8, dilated=dilated, layers=layers)
+        default.load_state_dict(net.state_dict())        # padding 'auto': free, for conv_only
+        assert torch.equal(default.eval()(x), costs)
     with pytest.raises(ValueError, match="conv_only's alone"):
         build_network('conv_deconv', 3, 32, 8, padding='free')
     with pytest.raises(ValueError, match="padding free is conv_only's alone"):
         TrainConfig(model='conv_deconv_linear', padding='free')
+
+
+@pytest.mark.parametrize('name', ['conv_deconv', 'conv_deconv_linear'])
+def test_the_default_padding_of_an_encoder_decoder_is_replicate(name):
+    """Padding 'auto' (TrainConfig's default) builds an encoder-decoder with replicate padding."""
+    assert TrainConfig(model=name).padding == 'auto'
+    torch.manual_seed(5)
+    nets = {p: build_network(name, 3, 32, 8, padding=p).eval()
+            for p in ('auto', 'replicate', 'zeros')}
+    for net in nets.values():
+        net.load_state_dict(nets['auto'].state_dict())
+    x = torch.zeros(2, 3, 32, 32)
+    x[0, 0, 0:3, 10:13] = 1                 # an obstacle on the edge
+    x[1, 1, :, 20:] = 1                     # unknown cells to the edge
+    with torch.no_grad():
+        assert torch.equal(nets['auto'](x), nets['replicate'](x))
+        assert not torch.allclose(nets['auto'](x), nets['zeros'](x), atol=1e-4)
 
 
 @pytest.mark.skipif(shutil.which('g++') is None and shutil.which('c++') is None,
@@ -212,7 +233,7 @@ def test_a_compiled_projection_follows_the_eager_one():
     # when compiled (replicate_pad), by PyTorch's own padding when eager.
     data = small_dataset(n=12, demos=4)
     config = TrainConfig(model='conv_only', width=4, inner_steps=8, dilated=True, layers=6,
-                         batch_scenes=4, seed=2)
+                         padding='replicate', batch_scenes=4, seed=2)
     eager = LearchTrainer(data, config)
     compiled = LearchTrainer(data, config, compile_projection=True)
     costs = eager.costs(eager.train.inputs)
@@ -348,16 +369,26 @@ def test_checkpoint_round_trip_and_resume_equals_an_uninterrupted_run(tmp_path):
 
 
 def test_a_checkpoint_from_before_a_later_setting_resumes_as_it_was_trained():
-    """A checkpoint without occupied_above, layers or precision: 0, 6 layers, float32."""
+    """
+    A checkpoint without a later setting: as the code was, zero padding and deconvolutions too.
+
+    Without occupied_above, layers, precision, padding or upsample: 0, 6 layers,
+    float32, PyTorch's zero padding and the paper's transposed convolutions.
+    """
     data = small_dataset()
-    old = TrainConfig(width=8, inner_steps=2, seed=4, occupied_above=0.0, layers=6)
+    old = TrainConfig(width=8, inner_steps=2, seed=4, occupied_above=0.0, layers=6,
+                      padding='zeros', upsample='deconv')
     trainer = LearchTrainer(data, old)
     trainer.run(1)
     state = trainer.state()
-    del state['config']['occupied_above'], state['config']['layers']
-    del state['config']['precision']
+    for name in ('occupied_above', 'layers', 'precision', 'padding', 'upsample'):
+        del state['config'][name]
     assert TrainConfig.from_dict(state['config']) == old
-    LearchTrainer(data, old).load_state(state)
+    resumed = LearchTrainer(data, old)
+    resumed.load_state(state)
+    assert np.array_equal(resumed.costs(resumed.val.inputs), trainer.costs(trainer.val.inputs))
+    with pytest.raises(CheckpointError, match='padding'):
+        LearchTrainer(data, replace(old, padding='auto')).load_state(state)
     with pytest.raises(CheckpointError, match='occupied_above'):
         LearchTrainer(data, replace(old, occupied_above=2.0)).load_state(state)
     with pytest.raises(CheckpointError, match='layers'):

@@ -18,11 +18,15 @@ layer's output ``z`` becomes ``softplus(z) + floor``, a cost never below
   crosses the whole image; three 2x upsampling stages. The grid side must
   be divisible by 8, and the fully connected layers are built for one size.
 
-Convolutions pad with ``padding='replicate'`` (the default): with zeros, the
-hidden layers see a border unlike any free space and the learned map carries
-a frame along the map's edge; ``'zeros'`` is PyTorch's default. ``'free'``
-(``conv_only``): the map's outside is free space, as the true cost has it,
-where replicate extends an obstacle that touches the edge beyond it. Under
+``padding='free'`` (``conv_only`` alone): the map's outside is free space, as
+the true cost has it; the input is padded once, by the field's reach, and the
+convolutions pad nothing. ``'replicate'``: each convolution replicates its
+input's edge, which extends an obstacle that touches the edge beyond it and
+prices free cells there above the truth. ``'zeros'`` is PyTorch's default, with
+which the hidden layers see a border unlike any free space and the learned map
+carries a frame along the map's edge. ``'auto'`` (the default) is ``'free'`` for
+``conv_only`` and ``'replicate'`` for the encoder-decoders, whose field is the
+whole map (:func:`network_padding`). Under
 ``torch.compile`` the replicated border is built by concatenating edge rows
 and columns (:func:`replicate_pad`): Inductor's lowering of PyTorch's own
 replication-pad backward fails on these graphs (torch 2.13, CPU).
@@ -39,7 +43,7 @@ import torch.nn.functional as F
 
 NETWORKS = ('conv_only', 'conv_deconv', 'conv_deconv_linear')
 UPSAMPLING = ('resize', 'deconv')
-PADDINGS = ('replicate', 'zeros', 'free')
+PADDINGS = ('auto', 'replicate', 'zeros', 'free')
 #: The dilations of ``conv_only``'s six convolutions when ``dilated``.
 DILATIONS = (1, 2, 4, 8, 2, 1)
 
@@ -221,9 +225,16 @@ class ConvDeconvLinear(CostNetwork):
         return self.up(z)
 
 
+def network_padding(name: str, padding: str) -> str:
+    """Return the padding network ``name`` is built with: ``padding``, 'auto' resolved."""
+    if padding != 'auto':
+        return padding
+    return 'free' if name == 'conv_only' else 'replicate'
+
+
 def build_network(name: str, in_channels: int, size: int, width: int = 32,
                   floor: float = 0.05, head: str = 'softplus', upsample: str = 'resize',
-                  dilated: bool = False, padding: str = 'replicate',
+                  dilated: bool = False, padding: str = 'auto',
                   layers: int = 6) -> CostNetwork:
     """
     Build network ``name`` (one of :data:`NETWORKS`) for size x size grids.
@@ -234,6 +245,7 @@ def build_network(name: str, in_channels: int, size: int, width: int = 32,
     """
     if padding not in PADDINGS:
         raise ValueError(f'padding must be one of {", ".join(PADDINGS)}, got {padding!r}')
+    padding = network_padding(name, padding)
     if padding == 'free' and name != 'conv_only':
         raise ValueError(f"padding 'free' is conv_only's alone, not {name}'s")
     if name == 'conv_only':

@@ -55,7 +55,8 @@ NETWORK_SETTINGS = ('model', 'width', 'upsample', 'padding', 'dilated', 'layers'
 
 #: Settings added after checkpoints were first written, each with the value that
 #: reproduces the runs made before it: a checkpoint without one was trained so.
-LATER_SETTINGS = {'occupied_above': 0.0, 'layers': 6, 'precision': 'float32'}
+LATER_SETTINGS = {'occupied_above': 0.0, 'layers': 6, 'precision': 'float32',
+                  'padding': 'zeros', 'upsample': 'deconv'}
 
 #: The projection's arithmetic: float32, or bfloat16 autocast of its forward and backward
 #: passes (weights, Adam, the loss's sum and every prediction stay float32).
@@ -71,9 +72,10 @@ class TrainConfig:
     upsample: str = _setting('resize', "the encoder-decoders' 2x upsampling: resize (bilinear, "
                              "then a 3x3 convolution) or the paper's deconv (transposed "
                              'convolution)')
-    padding: str = _setting('replicate', "the convolutions' padding: replicate, zeros "
-                            "(PyTorch's default, which frames the map's edge), or free "
-                            "(conv_only: the map's outside as free space)")
+    padding: str = _setting('auto', "the map's outside: free (conv_only alone: free space, "
+                            'as the true cost has it), replicate (each convolution extends the '
+                            "edge), zeros (PyTorch's default, which frames the map's edge), or "
+                            'auto: free for conv_only, replicate for the encoder-decoders')
     dilated: bool = _setting(False, 'conv_only of six dilated convolutions (receptive field 37 '
                              'cells; with layers 6)')
     layers: int = _setting(4, "conv_only's 3x3 convolutions (receptive field 2 layers + 1 "
@@ -137,7 +139,8 @@ class TrainConfig:
         if self.padding not in PADDINGS:
             problems.append(f'padding must be one of {", ".join(PADDINGS)}')
         elif self.padding == 'free' and self.model != 'conv_only':
-            problems.append("padding free is conv_only's alone")
+            problems.append(f"padding free is conv_only's alone: set padding auto, replicate "
+                            f'or zeros for {self.model}')
         if self.upsample not in UPSAMPLING:
             problems.append(f'upsample must be one of {", ".join(UPSAMPLING)}')
         if self.precision not in PRECISIONS:
