@@ -397,6 +397,20 @@ def test_a_checkpoint_from_before_a_later_setting_resumes_as_it_was_trained():
         LearchTrainer(data, replace(old, precision='bfloat16')).load_state(state)
 
 
+def test_a_checkpoint_of_padding_free_resumes_under_auto_and_replicate_is_refused():
+    # conv_only's 'auto' builds what 'free' builds: the same network, so the same run.
+    data = small_dataset()
+    free = TrainConfig(width=8, inner_steps=2, seed=4, padding='free')
+    trainer = LearchTrainer(data, free)
+    trainer.run(1)
+    state = trainer.state()
+    resumed = LearchTrainer(data, replace(free, padding='auto'))
+    resumed.load_state(state)
+    assert np.array_equal(resumed.costs(resumed.val.inputs), trainer.costs(trainer.val.inputs))
+    with pytest.raises(CheckpointError, match='padding'):
+        LearchTrainer(data, replace(free, padding='replicate')).load_state(state)
+
+
 @pytest.mark.parametrize('layers', [2, 4, 5, 6])
 def test_conv_only_sees_exactly_layers_cells_each_way(layers):
     """Changing one input cell changes the outputs within ``layers`` cells of it, no others."""

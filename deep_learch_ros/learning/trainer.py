@@ -37,7 +37,8 @@ from .encoding import CHANNELS, encode_occupancy
 from .functional_gradient import (augmented_costs, margin_map, occupied_targets,
                                   regression_targets)
 from .metrics import demo_lengths, evaluate
-from .networks import build_network, conv_only_problems, NETWORKS, PADDINGS, UPSAMPLING
+from .networks import (build_network, conv_only_problems, network_padding, NETWORKS, PADDINGS,
+                       UPSAMPLING)
 from ..planning import plan_many
 from ..planning.geometry import path_costs
 from ..worlds.dataset import split_scenes
@@ -516,6 +517,8 @@ class LearchTrainer:
         (the learner node, whose settings may change while it runs).
         """
         theirs, ours = {**LATER_SETTINGS, **state['config']}, asdict(self.config)
+        for settings in (theirs, ours):     # 'auto' is the padding it builds: free is auto's
+            settings['padding'] = network_padding(settings.get('model'), settings['padding'])
         keys = set(theirs) | set(ours) if same_run else NETWORK_SETTINGS
         diff = sorted(k for k in keys if theirs.get(k) != ours.get(k))
         if diff:
