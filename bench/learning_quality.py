@@ -48,6 +48,7 @@ from deep_learch_ros.learning.quality import ahead_behind_share, edge_excess  # 
 from deep_learch_ros.learning.trainer import (LearchTrainer, predict_costs,  # noqa: E402
                                               TrainConfig)
 from deep_learch_ros.worlds import generate_dataset, KINDS  # noqa: E402
+from deep_learch_ros.worlds.dataset import split_scenes  # noqa: E402
 from deep_learch_ros.worlds.other_shapes import FAMILIES, other_shapes_dataset  # noqa: E402
 
 #: The margin loss (a, s) every reported LEARCH loss is measured with.
@@ -71,6 +72,13 @@ def parse_overrides(items) -> dict:
 def quality_data(kind: str, n_scenes: int, seed: int):
     """Return the benchmark's data set of ``kind`` for run ``seed`` (data seed seed + 1000)."""
     return generate_dataset(kind, n_scenes, seed + 1000)
+
+
+def quality_split(kind: str, n_scenes: int, seed: int):
+    """Return run ``seed``'s (training, held-out) data sets: the trainer's seeded split."""
+    data = quality_data(kind, n_scenes, seed)
+    train, val = split_scenes(data.n_scenes, TrainConfig().validation_fraction, seed)
+    return data.subset(train), data.subset(val)
 
 
 def quality_trainer(kind: str, n_scenes: int, seed: int, config: TrainConfig,

@@ -34,10 +34,8 @@ from deep_learch_ros.learning.encoding import encode_occupancy  # noqa: E402
 from deep_learch_ros.learning.functional_gradient import margin_maps  # noqa: E402
 from deep_learch_ros.learning.metrics import evaluate  # noqa: E402
 from deep_learch_ros.learning.networks import build_network  # noqa: E402
-from deep_learch_ros.learning.trainer import TrainConfig  # noqa: E402
-from deep_learch_ros.worlds.dataset import split_scenes  # noqa: E402
 from deep_learch_ros.worlds.occupancy import UNKNOWN  # noqa: E402
-from learning_quality import quality_data, YARDSTICK_MARGIN  # noqa: E402
+from learning_quality import quality_split, YARDSTICK_MARGIN  # noqa: E402
 import numpy as np  # noqa: E402
 from scipy.stats import rankdata  # noqa: E402
 import torch  # noqa: E402
@@ -104,10 +102,7 @@ def main(argv=None):
     parser.add_argument('--prices', default='0,0.5,1,2,4,8,16,64')
     args = parser.parse_args(argv)
     prices = [float(p) for p in args.prices.split(',')]
-    data = quality_data('lidar', args.scenes, args.seed)
-    train_idx, val_idx = split_scenes(data.n_scenes, TrainConfig().validation_fraction,
-                                      args.seed)
-    train, val = data.subset(train_idx), data.subset(val_idx)
+    train, val = quality_split('lidar', args.scenes, args.seed)
     margins = margin_maps(val, *YARDSTICK_MARGIN)
     unknown = val.occupancy == UNKNOWN
     hidden = unknown & ~np.isfinite(val.true_cost)

@@ -27,10 +27,8 @@ sys.path.insert(0, os.path.join(os.path.dirname(__file__), '..'))
 from deep_learch_ros.learning.costmaps import reference_costs  # noqa: E402
 from deep_learch_ros.learning.functional_gradient import margin_maps  # noqa: E402
 from deep_learch_ros.learning.metrics import evaluate  # noqa: E402
-from deep_learch_ros.learning.trainer import TrainConfig  # noqa: E402
-from deep_learch_ros.worlds.dataset import split_scenes  # noqa: E402
 from deep_learch_ros.worlds.occupancy import OCCUPIED, UNKNOWN  # noqa: E402
-from learning_quality import quality_data, YARDSTICK_MARGIN  # noqa: E402
+from learning_quality import quality_split, YARDSTICK_MARGIN  # noqa: E402
 import numpy as np  # noqa: E402
 from scipy.ndimage import distance_transform_edt  # noqa: E402
 
@@ -45,9 +43,7 @@ def main(argv=None):
     parser.add_argument('--penalties', default='0,0.5,1,2,4,8,16')
     parser.add_argument('--bands', default='1.5,2.5,3.5,5')
     args = parser.parse_args(argv)
-    data = quality_data('lidar', args.scenes, args.seed)
-    val = data.subset(split_scenes(data.n_scenes, TrainConfig().validation_fraction,
-                                   args.seed)[1])
+    val = quality_split('lidar', args.scenes, args.seed)[1]
     margins = margin_maps(val, *YARDSTICK_MARGIN)
     unknown = val.occupancy == UNKNOWN
     size = val.occupancy.shape[1]

@@ -23,11 +23,9 @@ import sys
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), '..'))
 
 from deep_learch_ros.learning.metrics import rank_correlation, untied_rank_ceilings  # noqa: E402
-from deep_learch_ros.learning.trainer import TrainConfig  # noqa: E402
-from deep_learch_ros.worlds.dataset import split_scenes  # noqa: E402
 from deep_learch_ros.worlds.occupancy import HEADING  # noqa: E402
 from deep_learch_ros.worlds.true_cost import chomp_cost, CostParams  # noqa: E402
-from learning_quality import quality_data  # noqa: E402
+from learning_quality import quality_split  # noqa: E402
 import numpy as np  # noqa: E402
 from scipy.ndimage import distance_transform_edt  # noqa: E402
 
@@ -52,11 +50,9 @@ def main(argv=None):
     parser.add_argument('--scenes', type=int, default=800)
     parser.add_argument('--reach', default='3,6,9,12,18')
     args = parser.parse_args(argv)
-    fraction = TrainConfig().validation_fraction
     for kind in args.kinds.split(','):
         for seed in (int(s) for s in args.seeds.split(',')):
-            data = quality_data(kind, args.scenes, seed)
-            val = data.subset(split_scenes(data.n_scenes, fraction, seed)[1])
+            val = quality_split(kind, args.scenes, seed)[1]
             line = f'{kind} seed {seed} ({val.n_scenes} held out): ties broken ' \
                    f'{untied_rank_ceilings(val.true_cost):.4f}'
             if kind == 'moving_object':
