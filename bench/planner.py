@@ -12,6 +12,7 @@ planner on all cores for ``--batch`` problems on 64x64 maps. Medians of
 """
 
 import argparse
+import math
 import os
 import sys
 import time
@@ -20,11 +21,72 @@ sys.path.insert(0, os.path.join(os.path.dirname(__file__), '..'))
 
 from common import default_out, median_seconds, write_report  # noqa: E402
 
-from deep_learch_ros.planning import plan, plan_many  # noqa: E402
+from deep_learch_ros.planning import field_dstar, plan, plan_many  # noqa: E402
+from deep_learch_ros.planning.geometry import pad_cost  # noqa: E402
 from deep_learch_ros.planning.grid_graph import corner_graph  # noqa: E402
 import numba  # noqa: E402
 import numpy as np  # noqa: E402
 from scipy.sparse.csgraph import dijkstra  # noqa: E402
+
+
+@numba.njit(cache=True)
+def plain_dijkstra(padded, gx, gy):
+    """
+    8-connected Dijkstra from the goal with Field D*'s heap, seeds and workspace.
+
+    A neighbour s of the node closed gets one candidate: the node's value plus the
+    axis move's cheaper cell beside the edge, or sqrt(2) times the diagonal's cell.
+    Returns the flat node values. The workspace is made here, as ``plan`` makes its
+    own (one held by Python may fail to unbox from numba's cache).
+    """
+    w = padded.shape[1] - 2
+    nw = w + 3
+    work = field_dstar.new_workspace(padded.shape[0] - 2, w)
+    key, value, closed, heap_keys, heap_items, cells, _ = work
+    size = field_dstar._search_begin(padded, gx, gy, work, 0.0, 0.0, 0.0)
+    offset = np.empty(8, dtype=np.int64)
+    cell_a = np.empty(8, dtype=np.int64)      # cells beside the move s -> node, from s
+    cell_b = np.empty(8, dtype=np.int64)
+    for m in range(8):
+        di = field_dstar._DIRS[m, 0]
+        dj = field_dstar._DIRS[m, 1]
+        offset[m] = di * nw + dj
+        if di != 0 and dj != 0:
+            cell_a[m] = cell_b[m] = min(di, 0) * nw + min(dj, 0)
+        elif di == 0:
+            cell_a[m] = -nw + min(dj, 0)
+            cell_b[m] = min(dj, 0)
+        else:
+            cell_a[m] = min(di, 0) * nw - 1
+            cell_b[m] = min(di, 0) * nw
+    while size > 0:
+        _, node, size = field_dstar._heap_pop(heap_keys, heap_items, size)
+        if closed[node]:
+            continue
+        closed[node] = True
+        g = key[node]
+        value[node] = g
+        for m in range(8):
+            s = node - offset[m]
+            if closed[s]:
+                continue
+            if m & 1:
+                v = g + math.sqrt(2.0) * cells[s + cell_a[m]]
+            else:
+                v = g + min(cells[s + cell_a[m]], cells[s + cell_b[m]])
+            if v < key[s]:
+                key[s] = v
+                size = field_dstar._heap_push(heap_keys, heap_items, size, v, s)
+    return value
+
+
+@numba.njit(cache=True)
+def field_dstar_search(padded, gx, gy):
+    """Field D*'s whole search from the goal (Dijkstra's order), no extraction."""
+    work = field_dstar.new_workspace(padded.shape[0] - 2, padded.shape[1] - 2)
+    size = field_dstar._search_begin(padded, gx, gy, work, 0.0, 0.0, 0.0)
+    field_dstar._search_expand(padded, work, size, 0.0, 0.0, np.inf)
+    return work[1]
 
 
 def main(argv=None):
@@ -39,6 +101,8 @@ def main(argv=None):
     # Compile outside the timings.
     plan(np.ones((4, 4)), (0, 0), (4, 4))
     plan_many(np.ones((2, 4, 4)), [(0, 0), (0, 0)], [(4, 4), (4, 4)])
+    field_dstar_search(pad_cost(np.ones((4, 4))), 4.0, 4.0)
+    plain_dijkstra(pad_cost(np.ones((4, 4))), 4.0, 4.0)
 
     rows = []
     numba.set_num_threads(1)
@@ -52,11 +116,18 @@ def main(argv=None):
             dijkstra(graph, directed=True, indices=size * (size + 1) + size)   # symmetric
 
         scipy_t = median_seconds(scipy_dijkstra, args.repeats)
+        padded = pad_cost(cost)
+        goal_x = goal_y = float(size)
+        search_t = median_seconds(lambda: field_dstar_search(padded, goal_x, goal_y),
+                                  args.repeats)
+        floor_t = median_seconds(lambda: plain_dijkstra(padded, goal_x, goal_y), args.repeats)
         nodes = (size + 1) ** 2
         rows.append({'size': size, 'nodes': nodes, 'field_dstar_ms': fdstar * 1e3,
                      'scipy_dijkstra_ms': scipy_t * 1e3,
                      'field_dstar_ns_per_node': fdstar / nodes * 1e9,
-                     'ratio_field_dstar_over_scipy': fdstar / scipy_t})
+                     'ratio_field_dstar_over_scipy': fdstar / scipy_t,
+                     'search_ns_per_node': search_t / nodes * 1e9,
+                     'plain_dijkstra_ns_per_node': floor_t / nodes * 1e9})
     numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
 
     costs = rng.uniform(1.0, 10.0, (args.batch, 64, 64))
@@ -67,10 +138,12 @@ def main(argv=None):
     batch_s = time.perf_counter() - t0
     assert (result.status == 0).all()
 
-    print(f'{"size":>6} {"Field D* ms":>12} {"scipy ms":>10} {"ns/node":>8} {"ratio":>6}')
+    print(f'{"size":>6} {"Field D* ms":>12} {"scipy ms":>10} {"ns/node":>8} {"ratio":>6} '
+          f'{"search ns/node":>15} {"floor ns/node":>14}')
     for r in rows:
         print(f'{r["size"]:>6} {r["field_dstar_ms"]:>12.2f} {r["scipy_dijkstra_ms"]:>10.2f} '
-              f'{r["field_dstar_ns_per_node"]:>8.0f} {r["ratio_field_dstar_over_scipy"]:>6.2f}')
+              f'{r["field_dstar_ns_per_node"]:>8.0f} {r["ratio_field_dstar_over_scipy"]:>6.2f} '
+              f'{r["search_ns_per_node"]:>15.0f} {r["plain_dijkstra_ns_per_node"]:>14.0f}')
     threads = numba.config.NUMBA_NUM_THREADS
     print(f'batched: {args.batch} plans on 64x64 in {batch_s:.2f} s on {threads} threads '
           f'= {args.batch / batch_s:.0f} plans/s')

@@ -1,7 +1,7 @@
 """ROS graph figures: GetPlan round trips, demonstration ingestion, learned-map latency.
 
 Usage: python bench/ros_graph.py [--requests 300] [--demos 10000] [--get-plan-only N]
-                                 [--out bench/results/ros_graph.json]
+                                 [--executors N] [--out bench/results/ros_graph.json]
 
 The planner and the learner run as they do for users: separate processes started from
 the console scripts, over real DDS (loopback, a domain of their own); this script is
@@ -15,6 +15,11 @@ the client, the publisher and the subscriber.
    scenes the learner has; counted from its ``/diagnostics``.
 3. Time from the end of a learner iteration (its training process's wall clock) to the
    learned cost map arriving here.
+
+``--executors N`` instead times the planner's two executors side by side: two planner
+processes on the same map (``executor:=events`` and ``executor:=single``), each request
+sent to both in turn (the order alternating), N rounds of ``--requests``; per executor
+the round trip's p50 and p99 and the planner process's CPU time a request.
 """
 
 import argparse
@@ -49,10 +54,12 @@ from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.time import Time  # noqa: E402
 
 
-def _start(name, *params, log):
+def _start(name, *params, log, remap=()):
     cmd = [program(name), '--ros-args']
     for p in params:
         cmd += ['-p', p]
+    for r in remap:
+        cmd += ['-r', r]
     return subprocess.Popen(cmd, start_new_session=True, stdout=log, stderr=subprocess.STDOUT)
 
 
@@ -72,16 +79,76 @@ def _spin_until(node, predicate, timeout):
     return predicate()
 
 
+def _process_cpu_seconds(pid: int) -> float:
+    """User and system CPU seconds of process ``pid`` so far (Linux ``/proc``)."""
+    with open(f'/proc/{pid}/stat') as f:
+        fields = f.read().rsplit(')', 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+
+
+def _bench_map(node, rng):
+    """Publish the 128x128 random cost map (latched) on ``bench_map``; return the message."""
+    pub = node.create_publisher(OccupancyGrid, 'bench_map', LATCHED)
+    msg = make_grid(cost_to_values(rng.uniform(1, 9, (128, 128))), 0.1, (0.0, 0.0),
+                    'map', Time(seconds=1).to_msg())
+    pub.publish(msg)
+    return msg
+
+
+def _random_request(rng):
+    req = GetPlan.Request()
+    req.start = make_pose(*rng.uniform(0, 12.8, 2))
+    req.goal = make_pose(*rng.uniform(0, 12.8, 2))
+    return req
+
+
+def executor_round_trips(n_requests: int, log) -> dict:
+    """Time the planner under each executor, requests alternating between two processes."""
+    kinds = ('events', 'single')
+    planners = {k: _start('planner', 'cost_topic:=bench_map', f'executor:={k}',
+                          remap=(f'__node:=planner_{k}', f'get_plan:=get_plan_{k}'), log=log)
+                for k in kinds}
+    node = rclpy.create_node('bench_client')
+    times = {k: [] for k in kinds}
+    cpu = dict.fromkeys(kinds, 0.0)
+    try:
+        rng = np.random.default_rng(0)
+        _bench_map(node, rng)
+        clients = {k: node.create_client(GetPlan, f'get_plan_{k}') for k in kinds}
+        for client in clients.values():
+            assert client.wait_for_service(timeout_sec=60), 'no planner'
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        for k in range(n_requests + 20):
+            req = _random_request(rng)
+            for kind in (kinds if k % 2 else kinds[::-1]):
+                before = _process_cpu_seconds(planners[kind].pid)
+                t0 = time.perf_counter()
+                future = clients[kind].call_async(req)
+                spin_until(executor, future.done, 30)
+                dt = time.perf_counter() - t0
+                after = _process_cpu_seconds(planners[kind].pid)
+                if k >= 20 and future.result() is not None \
+                        and len(future.result().plan.poses) >= 2:
+                    times[kind].append(dt * 1e3)
+                    cpu[kind] += after - before
+    finally:
+        node.destroy_node()
+        for proc in planners.values():
+            _stop(proc)
+    return {kind: {'requests': len(t), 'p50_ms': statistics.median(t),
+                   'p99_ms': sorted(t)[int(0.99 * (len(t) - 1))],
+                   'server_cpu_ms': cpu[kind] / len(t) * 1e3}
+            for kind, t in times.items()}
+
+
 def get_plan_round_trips(n_requests: int, log) -> dict:
     """Time ``n_requests`` GetPlan calls on a 128x128 map; return p50/p99 in ms."""
     planner = _start('planner', 'cost_topic:=bench_map', log=log)
     node = rclpy.create_node('bench_client')
     try:
-        pub = node.create_publisher(OccupancyGrid, 'bench_map', LATCHED)
         rng = np.random.default_rng(0)
-        msg = make_grid(cost_to_values(rng.uniform(1, 9, (128, 128))), 0.1, (0.0, 0.0),
-                        'map', Time(seconds=1).to_msg())
-        pub.publish(msg)
+        msg = _bench_map(node, rng)
         cost = values_to_cost(np.array(msg.data, dtype=np.int8).reshape(128, 128))
         client = node.create_client(GetPlan, 'get_plan')
         assert client.wait_for_service(timeout_sec=60), 'no planner'
@@ -89,9 +156,7 @@ def get_plan_round_trips(n_requests: int, log) -> dict:
         executor.add_node(node)
         times, core = [], []
         for k in range(n_requests + 20):
-            req = GetPlan.Request()
-            req.start = make_pose(*rng.uniform(0, 12.8, 2))
-            req.goal = make_pose(*rng.uniform(0, 12.8, 2))
+            req = _random_request(rng)
             t0 = time.perf_counter()
             future = client.call_async(req)
             spin_until(executor, future.done, 30)
@@ -198,20 +263,29 @@ def main(argv=None):
     parser.add_argument('--get-plan-only', type=int, default=0, metavar='N',
                         help='time only GetPlan, N rounds of --requests against one '
                         'planner process each (the first warms it), and print each')
+    parser.add_argument('--executors', type=int, default=0, metavar='N',
+                        help="only the planner's two executors side by side, N rounds")
     parser.add_argument('--out', default=default_out('ros_graph'))
     args = parser.parse_args(argv)
     rclpy.init()
     os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
     log = open(os.path.splitext(args.out)[0] + '_nodes.log', 'w')
-    learner, rounds = None, []
+    learner, rounds, plans = None, [], None
     try:
-        for _ in range(max(args.get_plan_only, 1)):
+        if args.executors:
+            for _ in range(args.executors):
+                ab = executor_round_trips(args.requests, log)
+                rounds.append(ab)
+                print('  '.join(f'{kind}: p50 {r["p50_ms"]:.2f} ms, p99 {r["p99_ms"]:.2f} ms, '
+                                f'planner CPU {r["server_cpu_ms"]:.2f} ms a request'
+                                for kind, r in ab.items()), flush=True)
+        for _ in range(max(args.get_plan_only, 1) if not args.executors else 0):
             plans = get_plan_round_trips(args.requests, log)
             rounds.append(plans)
             print(f'GetPlan 128x128: p50 {plans["p50_ms"]:.2f} ms, p99 {plans["p99_ms"]:.2f} '
                   f'ms over {plans["requests"]} requests (goal: p50 under 5 ms); the core '
                   f'planner alone: p50 {plans["core_plan_p50_ms"]:.2f} ms', flush=True)
-        if not args.get_plan_only:
+        if not args.get_plan_only and not args.executors:
             learner = learner_figures(args.demos, log)
             for name in ('idle', 'training'):
                 r = learner[name]

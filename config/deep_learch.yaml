@@ -33,6 +33,7 @@
     cost_topic: learned_costmap
     unknown_cost: 5.0
     cache_size: 16
+    executor: events               # rclpy's EventsExecutor; single: the SingleThreadedExecutor
 
 /**/demonstrator:
   ros__parameters:

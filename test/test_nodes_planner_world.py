@@ -202,14 +202,20 @@ def test_world_publisher_latches_scenes_with_one_stamp(graph):
     assert not world.set_parameters([Parameter('rate', value=-1.0)])[0].successful
 
 
-@pytest.mark.parametrize('sig, repeats', [(signal.SIGINT, 1), (signal.SIGTERM, 1),
-                                          (signal.SIGINT, 2)])
-def test_node_processes_talk_over_dds_and_exit_cleanly(sig, repeats):
-    """Every node exits 0 on a stop signal; a repeated one (launch re-sends SIGINT) too."""
+@pytest.mark.parametrize('sig, repeats, executor', [
+    (signal.SIGINT, 1, 'events'), (signal.SIGTERM, 1, 'events'), (signal.SIGINT, 2, 'events'),
+    (signal.SIGINT, 1, 'single')])
+def test_node_processes_talk_over_dds_and_exit_cleanly(sig, repeats, executor):
+    """
+    Every node exits 0 on a stop signal; a repeated one (launch re-sends SIGINT) too.
+
+    The planner spins either executor its ``executor`` parameter names.
+    """
     env = ros_env()
     commands = [
         [program('world_publisher'), '--ros-args', '-p', 'rate:=5.0', '-p', 'size:=16'],
-        [program('planner'), '--ros-args', '-p', 'cost_topic:=true_cost'],
+        [program('planner'), '--ros-args', '-p', 'cost_topic:=true_cost',
+         '-p', f'executor:={executor}'],
         [program('demonstrator'), '--ros-args', '-p', 'planner_service:=/get_plan'],
         [program('learner'), '--ros-args', '-p', 'min_scenes:=1000'],
     ]

@@ -124,6 +124,7 @@ def test_every_node_declares_ranges_or_read_only_for_its_numbers():
     ('world_publisher', 'dataset:=mars', 'dataset must be one of'),
     ('planner', 'cache_size:=0', 'cache_size'),
     ('planner', 'cost_max:=-2.0', 'cost_max'),
+    ('planner', 'executor:=fast', 'executor must be one of'),
     ('demonstrator', 'demos_per_scene:=0', 'demos_per_scene'),
     ('demonstrator', 'min_distance:=2.0', 'min_distance'),
     ('learner', 'width:=0', 'width must be at least 1'),

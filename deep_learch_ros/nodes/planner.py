@@ -34,7 +34,7 @@ from .diagnostics import make_status, PLANNER_STATUS
 from .lifecycle import autostart, declare_autostart
 from .parameters import declare, float_range, int_range
 from .qos import EVERY_SCENE, SERVICE_QUEUE
-from .spin import run_node
+from .spin import events_executor, run_node
 from ..planning import plan, PlanningError
 from ..planning.errors import NoPathError, PointOutsideMapError
 
@@ -43,6 +43,8 @@ from ..planning.errors import NoPathError, PointOutsideMapError
 #: tolerance, no map yet, no cached map of the start's stamp, a pose in another frame,
 #: or the core planner's refusal (off the map, in an obstacle, no path).
 REFUSALS = ('inactive', 'tolerance', 'no_map', 'stamp', 'frame', 'planning')
+#: The ``executor`` parameter's values.
+EXECUTORS = ('events', 'single')
 
 
 class _ReplyPoses(threading.local):
@@ -75,6 +77,13 @@ class PlannerNode(LifecycleNode):
         declare(self, 'cache_size', 16, ParameterDescriptor(
             description='how many past cost maps to keep for stamped requests',
             **int_range(1, 1000)))
+        declare(self, 'executor', 'events', ParameterDescriptor(
+            description="how the process spins: 'events' (rclpy's EventsExecutor, in C++: "
+            "the quicker GetPlan round trip) or 'single' (the SingleThreadedExecutor)",
+            read_only=True))
+        if self.get_parameter('executor').value not in EXECUTORS:
+            raise ValueError(f"executor must be one of {', '.join(EXECUTORS)}, got "
+                             f"{self.get_parameter('executor').value!r}")
         declare_autostart(self)
         self._lock = threading.Lock()
         self._maps = OrderedDict()          # map_load_time (ns) -> (msg, cost array)
@@ -227,9 +236,20 @@ class PlannerNode(LifecycleNode):
         return response
 
 
+def planner_executor(node: PlannerNode):
+    """
+    Return the executor the ``executor`` parameter names (None: the SingleThreadedExecutor).
+
+    'events' by default: a GetPlan request then costs the process 14% less CPU and the
+    round trip 8% less (docs/results/ros_graph.md); an rclpy without the
+    EventsExecutor gets the SingleThreadedExecutor.
+    """
+    return events_executor() if node.get_parameter('executor').value == 'events' else None
+
+
 def main(args=None):
     """Run the node until Ctrl-C or SIGTERM."""
-    run_node(PlannerNode, args, name='planner')
+    run_node(PlannerNode, args, name='planner', make_executor=planner_executor)
 
 
 if __name__ == '__main__':

@@ -72,14 +72,30 @@ def _exit_after(seconds: float) -> None:
     timer.start()
 
 
+def events_executor():
+    """
+    Return rclpy's EventsExecutor (C++, ``rclpy.experimental``), or None where this rclpy lacks it.
+
+    It waits and dispatches in C++ instead of rebuilding a wait set in Python at
+    every spin: the planner's GetPlan requests cost its process 14% less CPU
+    (docs/results/ros_graph.md).
+    """
+    try:
+        from rclpy.experimental import EventsExecutor
+        return EventsExecutor()
+    except (ImportError, AttributeError):
+        return None
+
+
 def run_node(make_node, args=None, before_destroy=None, fatal=(ValueError,),
-             name: str = None) -> None:
+             name: str = None, make_executor=None) -> None:
     """
     Create the node with ``make_node()``, spin it until a stop signal, shut down cleanly.
 
-    Every node spins a SingleThreadedExecutor: rclpy's MultiThreadedExecutor took
-    1,450 serialized Paths a second where it took 4,700 (measured, one
-    subscription), and no callback here blocks. ``before_destroy(node)`` runs
+    A node spins ``make_executor(node)`` if given and not None (the planner's
+    ``executor`` parameter), else a SingleThreadedExecutor: rclpy's
+    MultiThreadedExecutor took 1,450 serialized Paths a second where it took 4,700
+    (measured, one subscription), and no callback here blocks. ``before_destroy(node)`` runs
     before the node is destroyed (the learner checkpoints there). An exception
     of a ``fatal`` type while creating the node (a bad setting or file), or rclpy's
     refusal of a parameter value (out of its range, of the wrong type), ends the
@@ -93,7 +109,9 @@ def run_node(make_node, args=None, before_destroy=None, fatal=(ValueError,),
     executor = None
     try:
         node = make_node()
-        executor = SingleThreadedExecutor()
+        executor = make_executor(node) if make_executor is not None else None
+        if executor is None:
+            executor = SingleThreadedExecutor()
         executor.add_node(node)
         while not stop.event.is_set() and rclpy.ok():
             executor.spin_once(timeout_sec=POLL_S)
