@@ -41,7 +41,7 @@ from deep_learch_ros.install_paths import program  # noqa: E402
 from deep_learch_ros.nodes.conversions import (cost_to_values, make_grid,  # noqa: E402
                                                make_pose, metres_to_grid, values_to_cost)
 from deep_learch_ros.nodes.qos import DEMONSTRATIONS, LATCHED  # noqa: E402
-from deep_learch_ros.nodes.scripting import StatusCache  # noqa: E402
+from deep_learch_ros.nodes.scripting import cpu_seconds, StatusCache  # noqa: E402
 from deep_learch_ros.nodes.spin import spin_until  # noqa: E402
 from deep_learch_ros.planning import plan  # noqa: E402
 from deep_learch_ros.worlds import generate_dataset  # noqa: E402
@@ -77,13 +77,6 @@ def _spin_until(node, predicate, timeout):
     while not predicate() and time.monotonic() < deadline:
         rclpy.spin_once(node, timeout_sec=0.01)
     return predicate()
-
-
-def _process_cpu_seconds(pid: int) -> float:
-    """User and system CPU seconds of process ``pid`` so far (Linux ``/proc``)."""
-    with open(f'/proc/{pid}/stat') as f:
-        fields = f.read().rsplit(')', 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
 
 
 def _bench_map(node, rng):
@@ -122,12 +115,12 @@ def executor_round_trips(n_requests: int, log) -> dict:
         for k in range(n_requests + 20):
             req = _random_request(rng)
             for kind in (kinds if k % 2 else kinds[::-1]):
-                before = _process_cpu_seconds(planners[kind].pid)
+                before = cpu_seconds(planners[kind].pid)
                 t0 = time.perf_counter()
                 future = clients[kind].call_async(req)
                 spin_until(executor, future.done, 30)
                 dt = time.perf_counter() - t0
-                after = _process_cpu_seconds(planners[kind].pid)
+                after = cpu_seconds(planners[kind].pid)
                 if k >= 20 and future.result() is not None \
                         and len(future.result().plan.poses) >= 2:
                     times[kind].append(dt * 1e3)

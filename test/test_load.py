@@ -196,7 +196,15 @@ def test_an_idle_learner_waits_reports_and_spins_no_core(setup):
                 occ.publish(make_grid(np.zeros((16, 16), np.int8), 0.1, (0.0, 0.0), 'map',
                                       Time(seconds=50 + k).to_msg()))
                 assert graph.spin_until(lambda: status.get('/learner', 'scenes') == k + 1, 20)
-        graph.spin_until(lambda: False, 2.0)      # settle
+        # Settle: its training process, spawned at start-up, imports torch for seconds
+        # of CPU, later on a loaded machine (once 17% of the 6 s below, beside another
+        # suite). Wait until one second costs under 5% of a core, for a minute at most.
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:
+            t0, cpu0 = time.monotonic(), cpu_seconds(learner.pid)
+            graph.spin_until(lambda: False, 1.0)
+            if cpu_seconds(learner.pid) - cpu0 < 0.05 * (time.monotonic() - t0):
+                break
         t0, cpu0 = time.monotonic(), cpu_seconds(learner.pid)
         graph.spin_until(lambda: False, 6.0)
         share = (cpu_seconds(learner.pid) - cpu0) / (time.monotonic() - t0)
