@@ -12,7 +12,6 @@ planner on all cores for ``--batch`` problems on 64x64 maps. Medians of
 """
 
 import argparse
-import math
 import os
 import sys
 import time
@@ -71,22 +70,13 @@ def plain_dijkstra(padded, gx, gy):
             if closed[s]:
                 continue
             if m & 1:
-                v = g + math.sqrt(2.0) * cells[s + cell_a[m]]
+                v = g + field_dstar.SQRT2 * cells[s + cell_a[m]]
             else:
                 v = g + min(cells[s + cell_a[m]], cells[s + cell_b[m]])
             if v < key[s]:
                 key[s] = v
                 size = field_dstar._heap_push(heap_keys, heap_items, size, v, s)
     return value
-
-
-@numba.njit(cache=True)
-def field_dstar_search(padded, gx, gy):
-    """Field D*'s whole search from the goal (Dijkstra's order), no extraction."""
-    work = field_dstar.new_workspace(padded.shape[0] - 2, padded.shape[1] - 2)
-    size = field_dstar._search_begin(padded, gx, gy, work, 0.0, 0.0, 0.0)
-    field_dstar._search_expand(padded, work, size, 0.0, 0.0, np.inf)
-    return work[1]
 
 
 def main(argv=None):
@@ -101,7 +91,7 @@ def main(argv=None):
     # Compile outside the timings.
     plan(np.ones((4, 4)), (0, 0), (4, 4))
     plan_many(np.ones((2, 4, 4)), [(0, 0), (0, 0)], [(4, 4), (4, 4)])
-    field_dstar_search(pad_cost(np.ones((4, 4))), 4.0, 4.0)
+    field_dstar.search_values(pad_cost(np.ones((4, 4))), 4.0, 4.0)
     plain_dijkstra(pad_cost(np.ones((4, 4))), 4.0, 4.0)
 
     rows = []
@@ -118,7 +108,7 @@ def main(argv=None):
         scipy_t = median_seconds(scipy_dijkstra, args.repeats)
         padded = pad_cost(cost)
         goal_x = goal_y = float(size)
-        search_t = median_seconds(lambda: field_dstar_search(padded, goal_x, goal_y),
+        search_t = median_seconds(lambda: field_dstar.search_values(padded, goal_x, goal_y),
                                   args.repeats)
         floor_t = median_seconds(lambda: plain_dijkstra(padded, goal_x, goal_y), args.repeats)
         nodes = (size + 1) ** 2

@@ -81,9 +81,9 @@ class PlannerNode(LifecycleNode):
             description="how the process spins: 'events' (rclpy's EventsExecutor, in C++: "
             "the quicker GetPlan round trip) or 'single' (the SingleThreadedExecutor)",
             read_only=True))
-        if self.get_parameter('executor').value not in EXECUTORS:
-            raise ValueError(f"executor must be one of {', '.join(EXECUTORS)}, got "
-                             f"{self.get_parameter('executor').value!r}")
+        executor = self.get_parameter('executor').value
+        if executor not in EXECUTORS:
+            raise ValueError(f"executor must be one of {', '.join(EXECUTORS)}, got {executor!r}")
         declare_autostart(self)
         self._lock = threading.Lock()
         self._maps = OrderedDict()          # map_load_time (ns) -> (msg, cost array)
