@@ -13,7 +13,6 @@ ratio, success, rank correlation, scale-free loss.
 """
 
 import argparse
-from dataclasses import replace
 import os
 import sys
 
@@ -36,7 +35,7 @@ def main(argv=None):
     parser.add_argument('--average', type=float, default=0.7)
     parser.add_argument('--out', default=default_out('averaging'))
     args = parser.parse_args(argv)
-    config = replace(TrainConfig(), **parse_overrides(args.set), average=args.average)
+    config = TrainConfig.for_kind(args.kind, **parse_overrides(args.set), average=args.average)
     trainer = quality_trainer(args.kind, args.scenes, args.seed, config, args.compile)
     margins = margin_maps(trainer.val.data, *YARDSTICK_MARGIN)
     rows = []

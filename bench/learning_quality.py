@@ -7,8 +7,9 @@ Usage: python bench/learning_quality.py [--kinds fully_observable,lidar,moving_o
 
 For each data set and seed: a fresh data set of ``--scenes`` scenes (seed s), the
 trainer's seeded 0.2 validation split held out (800 scenes: the issue's 640
-training scenes), ``--iterations`` LEARCH iterations of the package's default
-:class:`TrainConfig` with the ``--set`` overrides. Reported on the held-out scenes,
+training scenes), ``--iterations`` LEARCH iterations of the package's defaults
+for the kind (:meth:`TrainConfig.for_kind`: six layers on the moving-object set)
+with the ``--set`` overrides. Reported on the held-out scenes,
 beside reference rows measured on the same scenes: the true cost (the ceiling),
 a constant cost with the occupied cells lethal (no learning, the floor), on
 the lidar set the true cost's formula on the seen obstacles (``sensor``), and
@@ -169,10 +170,14 @@ def main(argv=None):
     parser.add_argument('--png', help='also draw 3 held-out scenes of each data set '
                         '(first seed) to PNG_<kind>.png')
     args = parser.parse_args(argv)
-    config = replace(TrainConfig(), **parse_overrides(args.set))
-    report = {'config': asdict(config),
+    overrides = parse_overrides(args.set)
+    kinds = args.kinds.split(',')
+    configs = {kind: TrainConfig.for_kind(kind, **overrides) for kind in kinds}
+    report = {'config': asdict(configs[kinds[0]]),
+              'configs': {kind: asdict(c) for kind, c in configs.items()},
               'scenes': args.scenes, 'iterations': args.iterations, 'results': {}}
-    for kind in args.kinds.split(','):
+    for kind in kinds:
+        config = configs[kind]
         per_seed = []
         for seed in (int(s) for s in args.seeds.split(',')):
             t0 = time.perf_counter()
@@ -184,6 +189,8 @@ def main(argv=None):
             if args.png and len(per_seed) == 0:
                 draw(trainer, f'{args.png}_{kind}.png')
             rows['learned']['curve'] = [r['val_loss_scaled'] for r in trainer.history]
+            rows['learned']['rank_curve'] = [r['rank_correlation'] for r in trainer.history]
+            rows['learned']['ratio_curve'] = [r['cost_ratio'] for r in trainer.history]
             rows['learned']['seconds'] = time.perf_counter() - t0
             per_seed.append(rows)
             report['results'][kind] = {'runs': per_seed}

@@ -21,7 +21,6 @@ value).
 """
 
 import argparse
-from dataclasses import replace
 import os
 import sys
 
@@ -77,7 +76,7 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
     add_run_arguments(parser, scenes=400, iterations=15)
     args = parser.parse_args(argv)
-    config = replace(TrainConfig(), **parse_overrides(args.set))
+    config = TrainConfig.for_kind(args.kind, **parse_overrides(args.set))
     trainer = quality_trainer(args.kind, args.scenes, args.seed, config, args.compile)
     trainer.run(args.iterations)
     parts = rank_parts(trainer.costs(trainer.val.inputs), trainer.val.data, config.layers)

@@ -142,7 +142,7 @@ def _inner_steps(text: str) -> list:
     return values
 
 
-def _train_config(args):
+def _train_config(args, kind: str):
     from dataclasses import fields, replace
 
     from .learning.trainer import TrainConfig
@@ -150,7 +150,7 @@ def _train_config(args):
     if 'split_seed' not in values and 'seed' in values:
         values['split_seed'] = values['seed']       # one --seed sets both, unless told
     try:
-        base = TrainConfig.paper() if args.paper_settings else TrainConfig()
+        base = TrainConfig.paper() if args.paper_settings else TrainConfig.for_kind(kind)
         return replace(base, **values)
     except ValueError as exc:
         raise CommandError(str(exc))
@@ -198,7 +198,7 @@ def cmd_train(args) -> int:
     inner_steps = getattr(args, 'inner_steps', None)
     if inner_steps is not None:
         args.inner_steps = inner_steps[0]
-    config = _train_config(args)
+    config = _train_config(args, dataset.kind)
     inner_steps = inner_steps or [config.inner_steps]
     if args.iterations < 1:
         raise CommandError('--iterations must be at least 1')

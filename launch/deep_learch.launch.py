@@ -6,11 +6,14 @@ World, expert (the planner executable as node ``expert`` on ``true_cost``, servi
 ``learned_costmap``, serving ``get_plan``). Every name is relative, so
 ``namespace:=robot1`` moves the whole graph; a second graph in another namespace beside
 it neither hears nor answers the first. ``ros2 launch deep_learch_ros
-deep_learch.launch.py --show-args`` lists the arguments.
+deep_learch.launch.py --show-args`` lists the arguments. The learner takes the
+package's defaults for the ``dataset`` (six ``conv_only`` layers on moving_object) over
+the parameter file's; the ``layers`` argument over both.
 """
 
+from deep_learch_ros.learning.kind_defaults import kind_settings
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, GroupAction
+from launch.actions import DeclareLaunchArgument, GroupAction, OpaqueFunction
 from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
 from launch_ros.actions import Node, PushRosNamespace, SetParameter
 from launch_ros.substitutions import FindPackageShare
@@ -23,10 +26,34 @@ ARGUMENTS = [
      'parameter file (ros2 params format, /** keys) for every node'),
     ('dataset', 'fully_observable', 'scenes: fully_observable | lidar | moving_object'),
     ('model', 'conv_only', 'learner network: conv_only | conv_deconv | conv_deconv_linear'),
+    ('layers', '', "learner conv_only's 3x3 layers (empty: the dataset's default, else the "
+                   "parameter file's)"),
     ('checkpoint', '', 'learner checkpoint file, resumed from and written every iteration '
                        '(empty: none)'),
     ('log_level', 'info', 'log level of every node: debug | info | warn | error'),
 ]
+
+
+def learner_overrides(context) -> list:
+    """Return the learner's parameters that the launch arguments set, as one dict in a list."""
+    def arg(name):
+        return LaunchConfiguration(name).perform(context)
+    values = {'model': arg('model'), 'checkpoint': arg('checkpoint'),
+              **kind_settings(arg('dataset'))}
+    layers = arg('layers')
+    if layers:
+        if not layers.isdigit():
+            raise ValueError(f'launch argument layers must be a whole number, not {layers!r}')
+        values['layers'] = int(layers)
+    return [values]
+
+
+def learner(common: dict, params):
+    """Return the learner's action: its node, made once the launch arguments are known."""
+    def make(context):
+        return [Node(executable='learner', name='learner',
+                     parameters=[params, *learner_overrides(context)], **common)]
+    return OpaqueFunction(function=make)
 
 
 def generate_launch_description():
@@ -43,9 +70,7 @@ def generate_launch_description():
         Node(executable='planner', name='expert', parameters=[params],
              remappings=[('get_plan', 'expert/get_plan'), ('plan', 'expert/plan')], **common),
         Node(executable='demonstrator', name='demonstrator', parameters=[params], **common),
-        Node(executable='learner', name='learner',
-             parameters=[params, {'model': arg('model'), 'checkpoint': arg('checkpoint')}],
-             **common),
+        learner(common, params),
         Node(executable='planner', name='planner', parameters=[params], **common),
     ])
     return LaunchDescription(

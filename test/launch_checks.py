@@ -9,9 +9,11 @@ from deep_learch_ros.nodes.spin import spin_until
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import OccupancyGrid
 from nav_msgs.srv import GetPlan
+from rcl_interfaces.srv import GetParameters
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import parameter_value_to_python
 from ros_helpers import next_domain_id
 
 
@@ -67,6 +69,14 @@ class Probe:
         future = client.call_async(request)
         assert self.wait(future.done, timeout), 'no answer in time'
         return future.result()
+
+    def parameter(self, node: str, name: str, timeout: float = 30.0):
+        """Return the value of parameter ``name`` of ``node`` (its full name), asked over DDS."""
+        client = self.node.create_client(GetParameters, f'{node}/get_parameters')
+        assert self.wait(client.service_is_ready, timeout), f'{node} has no parameter service'
+        future = client.call_async(GetParameters.Request(names=[name]))
+        assert self.wait(future.done, timeout), 'no answer in time'
+        return parameter_value_to_python(future.result().values[0])
 
     def close(self) -> None:
         """Destroy the node and shut its context down."""

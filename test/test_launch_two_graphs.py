@@ -2,8 +2,9 @@
 Two robots' graphs side by side (namespaces robot1 and robot2), under launch_testing.
 
 Each learns from its own world alone: its learner never counts more scenes than its own
-world published, though both worlds publish in the same domain. Needs the ROS 2 launch
-tooling; skipped where it is absent.
+world published, though both worlds publish in the same domain. robot2's world is the
+moving-object set, so its learner takes that set's default depth (six layers), robot1's
+the parameter file's four. Needs the ROS 2 launch tooling; skipped where it is absent.
 """
 
 import os
@@ -22,6 +23,7 @@ import launch_testing.actions  # noqa: E402
 import launch_testing.asserts  # noqa: E402
 
 ROBOTS = ('robot1', 'robot2')
+DATASETS = {'robot1': 'fully_observable', 'robot2': 'moving_object'}
 DOMAIN = fresh_domain()
 PARAMS = quick_params_file()      # the shipped file, a learner that starts sooner
 os.environ['AMENT_PREFIX_PATH'] = os.pathsep.join(
@@ -34,7 +36,8 @@ def generate_test_description():
     graphs = [
         IncludeLaunchDescription(PythonLaunchDescriptionSource(launch_file()),
                                  launch_arguments={'namespace': robot, 'log_level': 'warn',
-                                                   'params_file': PARAMS}.items())
+                                                   'params_file': PARAMS,
+                                                   'dataset': DATASETS[robot]}.items())
         for robot in ROBOTS]
     return launch.LaunchDescription([
         SetEnvironmentVariable('ROS_DOMAIN_ID', str(DOMAIN)),
@@ -61,6 +64,10 @@ class TestTwoGraphsLearnApart(unittest.TestCase):
                 self.assertGreater(learner, 0, robot)
                 # Status lags a second behind: its own world's count, never both worlds'.
                 self.assertLessEqual(learner, world + 3, robot)
+            self.assertEqual(probe.parameter('/robot1/learner', 'layers'), 4)
+            self.assertEqual(probe.parameter('/robot2/learner', 'layers'), 6)
+            self.assertEqual(probe.parameter('/robot2/world_publisher', 'dataset'),
+                             'moving_object')
         finally:
             probe.close()
 

@@ -622,6 +622,32 @@ def test_train_and_evaluate_on_the_command_line(tmp_path):
     assert len(proc.stderr.strip().splitlines()) == 1 and 'not a checkpoint' in proc.stderr
 
 
+def test_the_moving_object_set_trains_six_layers_by_default_and_a_flag_overrides_it(tmp_path):
+    assert TrainConfig.for_kind('moving_object').layers == 6
+    for kind in ('fully_observable', 'lidar', 'stream'):
+        assert TrainConfig.for_kind(kind) == TrainConfig()
+    assert TrainConfig.for_kind('moving_object', layers=5).layers == 5
+    data = tmp_path / 'moving.npz'
+    save_dataset(generate_dataset('moving_object', 6, 2, params_with(16),
+                                  DemoParams(per_scene=3)), data)
+    layers = {}
+    for name, flags in (('default', []), ('flag', ['--layers', '3']),
+                        ('paper', ['--paper-settings', '--model', 'conv_only'])):
+        out = tmp_path / name
+        proc = subprocess.run([str(BIN), 'train', '--data', str(data), '--inner-steps', '2',
+                               '--iterations', '1', '--width', '4', '--batch-scenes', '2',
+                               '--out', str(out), '--device', 'cpu', *flags],
+                              capture_output=True, text=True, timeout=600)
+        assert proc.returncode == 0, proc.stderr
+        state = load_checkpoint(str(next(out.glob('K*/checkpoint.pt'))))
+        layers[name] = state['config']['layers']
+        # The network in the file has that many convolutions.
+        convs = [k for k in state['model_state'] if k.endswith('.weight')
+                 and state['model_state'][k].dim() == 4]
+        assert len(convs) == layers[name]
+    assert layers == {'default': 6, 'flag': 3, 'paper': 6}
+
+
 TIMING_COLUMNS = ('wall_seconds', 'plan_seconds', 'target_seconds', 'projection_seconds',
                   'eval_seconds')
 
@@ -667,13 +693,15 @@ def test_training_flags_are_the_config_fields_and_paper_settings_start_from_the_
     from deep_learch_ros.cli import _train_config, build_parser
     parser = build_parser()
     base = ['train', '--data', 'x.npz', '--out', 'o']
-    assert _train_config(parser.parse_args(base)) == TrainConfig()
-    paper = _train_config(parser.parse_args(base + ['--paper-settings', '--width', '16']))
+    assert _train_config(parser.parse_args(base), 'fully_observable') == TrainConfig()
+    assert _train_config(parser.parse_args(base), 'moving_object') == TrainConfig(layers=6)
+    paper = _train_config(parser.parse_args(base + ['--paper-settings', '--width', '16']),
+                          'moving_object')
     assert paper == TrainConfig.paper(width=16)
     assert (paper.model, paper.upsample, paper.margin_scale, paper.augment,
             paper.lethal_occupied) == ('conv_deconv_linear', 'deconv', 1.0, False, False)
     config = _train_config(parser.parse_args(base + ['--no-augment', '--seed', '4',
-                                                     '--margin-scale', '0.3']))
+                                                     '--margin-scale', '0.3']), 'lidar')
     assert (config.augment, config.seed, config.split_seed, config.margin_scale) == \
         (False, 4, 4, 0.3)
     help_text = parser._subparsers._group_actions[0].choices['train'].format_help()

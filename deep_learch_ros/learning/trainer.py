@@ -36,6 +36,7 @@ from .costmaps import planning_costs
 from .encoding import CHANNELS, encode_occupancy
 from .functional_gradient import (augmented_costs, margin_map, occupied_targets,
                                   regression_targets)
+from .kind_defaults import kind_settings
 from .metrics import demo_lengths, evaluate
 from .networks import (build_network, conv_only_problems, network_padding, NETWORKS, PADDINGS,
                        UPSAMPLING)
@@ -80,7 +81,7 @@ class TrainConfig:
     dilated: bool = _setting(False, 'conv_only of six dilated convolutions (receptive field 37 '
                              'cells; with layers 6)')
     layers: int = _setting(4, "conv_only's 3x3 convolutions (receptive field 2 layers + 1 "
-                           'cells; the paper: 6)')
+                           'cells; 6 on moving_object data, see for_kind; the paper: 6)')
     inner_steps: int = _setting(500, 'K, CNN training steps per LEARCH iteration')
     batch_scenes: int = _setting(32, 'scenes per projection batch')
     learning_rate: float = _setting(1e-3, "Adam's step size")
@@ -167,6 +168,16 @@ class TrainConfig:
                  'padding': 'zeros', 'inner_steps': 100, 'margin_scale': 1.0,
                  'augment': False, 'lethal_occupied': False, 'layers': 6}
         return cls(**{**paper, **overrides})
+
+    @classmethod
+    def for_kind(cls, kind: str, **overrides) -> 'TrainConfig':
+        """
+        Return the package's defaults for data sets of ``kind`` (with ``overrides``).
+
+        :data:`.kind_defaults.KIND_SETTINGS`: six layers for the moving object;
+        every other kind (and a stream of received scenes) gets the defaults.
+        """
+        return cls(**{**kind_settings(kind), **overrides})
 
     @classmethod
     def from_dict(cls, values: dict) -> 'TrainConfig':
