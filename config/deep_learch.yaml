@@ -56,7 +56,7 @@
     padding: auto                  # auto (free for conv_only, replicate for the others) | free | replicate | zeros
     dilated: false                 # conv_only: six dilated convolutions (field 37; layers 6)
     layers: 4                      # conv_only: 3x3 convolutions (receptive field 2 layers + 1;
-                                   # the launch file gives 6 with dataset:=moving_object)
+                                   # the launch file gives 6 with dataset:=lidar|moving_object)
     inner_steps: 100               # K per LEARCH iteration (offline default 500: online,
                                    # the data grow between iterations)
     batch_scenes: 32

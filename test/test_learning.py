@@ -622,9 +622,10 @@ def test_train_and_evaluate_on_the_command_line(tmp_path):
     assert len(proc.stderr.strip().splitlines()) == 1 and 'not a checkpoint' in proc.stderr
 
 
-def test_the_moving_object_set_trains_six_layers_by_default_and_a_flag_overrides_it(tmp_path):
-    assert TrainConfig.for_kind('moving_object').layers == 6
-    for kind in ('fully_observable', 'lidar', 'stream'):
+def test_lidar_and_moving_object_sets_train_six_layers_by_default_a_flag_overrides_it(tmp_path):
+    for kind in ('lidar', 'moving_object'):
+        assert TrainConfig.for_kind(kind) == TrainConfig(layers=6)
+    for kind in ('fully_observable', 'stream'):
         assert TrainConfig.for_kind(kind) == TrainConfig()
     assert TrainConfig.for_kind('moving_object', layers=5).layers == 5
     data = tmp_path / 'moving.npz'
@@ -701,7 +702,7 @@ def test_training_flags_are_the_config_fields_and_paper_settings_start_from_the_
     assert (paper.model, paper.upsample, paper.margin_scale, paper.augment,
             paper.lethal_occupied) == ('conv_deconv_linear', 'deconv', 1.0, False, False)
     config = _train_config(parser.parse_args(base + ['--no-augment', '--seed', '4',
-                                                     '--margin-scale', '0.3']), 'lidar')
+                                                     '--margin-scale', '0.3']), 'fully_observable')
     assert (config.augment, config.seed, config.split_seed, config.margin_scale) == \
         (False, 4, 4, 0.3)
     help_text = parser._subparsers._group_actions[0].choices['train'].format_help()

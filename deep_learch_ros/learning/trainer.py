@@ -81,7 +81,7 @@ class TrainConfig:
     dilated: bool = _setting(False, 'conv_only of six dilated convolutions (receptive field 37 '
                              'cells; with layers 6)')
     layers: int = _setting(4, "conv_only's 3x3 convolutions (receptive field 2 layers + 1 "
-                           'cells; 6 on moving_object data, see for_kind; the paper: 6)')
+                           'cells; 6 on lidar and moving_object data, see for_kind; the paper: 6)')
     inner_steps: int = _setting(500, 'K, CNN training steps per LEARCH iteration')
     batch_scenes: int = _setting(32, 'scenes per projection batch')
     learning_rate: float = _setting(1e-3, "Adam's step size")
@@ -174,8 +174,8 @@ class TrainConfig:
         """
         Return the package's defaults for data sets of ``kind`` (with ``overrides``).
 
-        :data:`.kind_defaults.KIND_SETTINGS`: six layers for the moving object;
-        every other kind (and a stream of received scenes) gets the defaults.
+        :data:`.kind_defaults.KIND_SETTINGS`: six layers for lidar and the moving
+        object; every other kind (and a stream of received scenes) gets the defaults.
         """
         return cls(**{**kind_settings(kind), **overrides})
 
