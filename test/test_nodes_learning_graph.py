@@ -338,7 +338,8 @@ def _feed_learner(graph):
     for k in range(data.n_scenes):
         occ_pub.publish(make_grid(data.occupancy[k], 0.1, (0.0, 0.0), 'map',
                                   Time(seconds=100 + k).to_msg()))
-        assert graph.spin_until(lambda: status.get('/learner', 'scenes') == k + 1, 20)
+        # Bounded, not timed: under a loaded suite the learner's status came after 20 s once.
+        assert graph.spin_until(lambda: status.get('/learner', 'scenes') == k + 1, 60)
     for d in range(data.n_demos):
         demo_pub.publish(make_path(0.1 * data.demo(d), 'map',
                                    Time(seconds=100 + int(data.demo_scene[d])).to_msg()))
