@@ -34,8 +34,8 @@ ARGUMENTS = [
 ]
 
 
-def learner_overrides(context) -> list:
-    """Return the learner's parameters that the launch arguments set, as one dict in a list."""
+def learner_overrides(context) -> dict:
+    """Return the learner's parameters that the launch arguments set."""
     def arg(name):
         return LaunchConfiguration(name).perform(context)
     values = {'model': arg('model'), 'checkpoint': arg('checkpoint'),
@@ -45,14 +45,14 @@ def learner_overrides(context) -> list:
         if not layers.isdigit():
             raise ValueError(f'launch argument layers must be a whole number, not {layers!r}')
         values['layers'] = int(layers)
-    return [values]
+    return values
 
 
 def learner(common: dict, params):
     """Return the learner's action: its node, made once the launch arguments are known."""
     def make(context):
         return [Node(executable='learner', name='learner',
-                     parameters=[params, *learner_overrides(context)], **common)]
+                     parameters=[params, learner_overrides(context)], **common)]
     return OpaqueFunction(function=make)
 
 
