@@ -18,7 +18,13 @@ from ros_helpers import next_domain_id
 
 
 def quick_params_file() -> str:
-    """Return the shipped parameter file with a learner that starts early and steps fast."""
+    """
+    Return the shipped parameter file with a learner that starts early and steps fast.
+
+    The file is removed when the test process exits.
+    """
+    import atexit
+    import os
     import tempfile
     import yaml
     with open(share_file('config', 'deep_learch.yaml')) as f:
@@ -28,6 +34,7 @@ def quick_params_file() -> str:
     fd, path = tempfile.mkstemp(prefix='deep_learch_launch_', suffix='.yaml')
     with open(fd, 'w') as f:
         yaml.safe_dump(blocks, f)
+    atexit.register(os.remove, path)
     return path
 
 
