@@ -173,8 +173,7 @@ def main(argv=None):
     overrides = parse_overrides(args.set)
     kinds = args.kinds.split(',')
     configs = {kind: TrainConfig.for_kind(kind, **overrides) for kind in kinds}
-    report = {'config': asdict(configs[kinds[0]]),
-              'configs': {kind: asdict(c) for kind, c in configs.items()},
+    report = {'configs': {kind: asdict(c) for kind, c in configs.items()},
               'scenes': args.scenes, 'iterations': args.iterations, 'results': {}}
     for kind in kinds:
         config = configs[kind]
