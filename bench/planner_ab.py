@@ -7,7 +7,8 @@ Each tree's ``deep_learch_ros/planning`` package (self-contained: relative impor
 only) is copied into a temporary folder under its own name and imported, so both
 are compiled by numba and timed in the same process, one plan of each in turn: on a
 shared, noisy machine the ratio then holds where two separate runs drift apart.
-AFTER_TREE defaults to this checkout. One core (numba's threads set to 1).
+The two go first in turn (the one timed second measured up to 1.2x slower, whichever
+it was). AFTER_TREE defaults to this checkout. One core (numba's threads set to 1).
 
 Problems: corner to corner on random 1..10 costs (128x128 and 256x256, the case of
 bench/planner.py), random pairs on a random 1..9 128x128 map (GetPlan's bench map)
@@ -75,8 +76,12 @@ def main(argv=None):
         for label, cases, nodes in problems(np.random.default_rng(args.seed), args.pairs,
                                             args.repeats):
             times = {name: [] for name in versions}
+            order = list(versions.items())
             for cost, start, goal in cases:
-                for name, module in versions.items():
+                # Who goes first alternates: the second of a pair measured up to 1.2x
+                # slower than the first whichever tree it was.
+                order.reverse()
+                for name, module in order:
                     t0 = time.perf_counter()
                     module.plan(cost, start, goal)
                     times[name].append(time.perf_counter() - t0)

@@ -348,7 +348,27 @@ def corner_distances_upper_bound(cost, start, goal):
     return best
 
 
-@pytest.mark.parametrize('stop_margin', [0.0, 0.5, 5.0])
+def walled_problems(rng, n_maps, per_map, max_size, wall_share):
+    """
+    Yield (n, padded cost, start, goal): random 1..9 n x n maps with walls, random ends.
+
+    ``n`` in [6, ``max_size``), up to ``wall_share`` of the cells walls; a start on
+    a node three times in ten.
+    """
+    from deep_learch_ros.planning.geometry import pad_cost
+    for _ in range(n_maps):
+        n = int(rng.integers(6, max_size))
+        cost = rng.uniform(1, 9, (n, n))
+        cost[rng.random((n, n)) < rng.uniform(0, wall_share)] = np.inf
+        padded = pad_cost(cost)
+        for _ in range(per_map):
+            start, goal = rng.uniform(0, n, 2), rng.uniform(0, n, 2)
+            if rng.random() < 0.3:
+                start = np.floor(start)
+            yield n, padded, start, goal
+
+
+@pytest.mark.parametrize('stop_margin', [0.0, 0.5, 3.0, 5.0])
 def test_a_search_stopped_early_gives_the_full_search_path(stop_margin):
     """
     The single-plan search stops beyond the start's value: the path must be the full one.
@@ -357,28 +377,97 @@ def test_a_search_stopped_early_gives_the_full_search_path(stop_margin):
     maps with obstacles; a margin of 0 forces the check-and-finish branch often.
     """
     from deep_learch_ros.planning.field_dstar import _extract, _plan_alone, search_values
-    from deep_learch_ros.planning.geometry import pad_cost
-    rng = np.random.default_rng(7)
     compared = 0
-    for _ in range(25):
-        n = int(rng.integers(6, 40))
-        cost = rng.uniform(1, 9, (n, n))
-        cost[rng.random((n, n)) < rng.uniform(0, 0.35)] = np.inf
-        padded = pad_cost(cost)
-        for _ in range(12):
-            start, goal = rng.uniform(0, n, 2), rng.uniform(0, n, 2)
-            if rng.random() < 0.3:
-                start = np.floor(start)
-            out = np.empty((20000, 2))
-            k, value, _, status = _plan_alone(padded, *start, *goal, out, stop_margin)
-            full = np.empty((20000, 2))
-            k_full, value_full, status_full = _extract(padded, search_values(padded, *goal),
-                                                       *start, *goal, full)
-            assert status == status_full
-            assert value == value_full
-            np.testing.assert_array_equal(out[:k], full[:k_full])
-            compared += status == 0
+    for _, padded, start, goal in walled_problems(np.random.default_rng(7), 25, 12, 40, 0.35):
+        out = np.empty((20000, 2))
+        k, value, _, status = _plan_alone(padded, *start, *goal, out, stop_margin)
+        full = np.empty((20000, 2))
+        k_full, value_full, status_full = _extract(padded, search_values(padded, *goal),
+                                                   *start, *goal, full)
+        assert status == status_full
+        assert value == value_full
+        np.testing.assert_array_equal(out[:k], full[:k_full])
+        compared += status == 0
     assert compared > 100
+
+
+def _read_window(points, h, w, reach_up=2):
+    """
+    Nodes [H + 1, W + 1] that extraction at ``points`` may read, by the rule written out.
+
+    On each axis from ``f - 2`` (a whole coordinate ``f``) or ``floor(v) - 1`` up
+    to ``floor(v) + reach_up``.
+    """
+    inside = np.zeros((h + 1, w + 1), dtype=bool)
+    for x, y in points:
+        fx, fy = int(np.floor(x)), int(np.floor(y))
+        i0 = fy - 2 if y == fy else fy - 1
+        j0 = fx - 2 if x == fx else fx - 1
+        inside[max(i0, 0):fy + reach_up + 1, max(j0, 0):fx + reach_up + 1] = True
+    return inside
+
+
+def test_extraction_reads_no_node_outside_the_window_the_early_stop_checks():
+    """
+    Nodes outside the window around the path's points are never read by extraction.
+
+    Every node outside the window (:func:`_read_window`, the rule the early
+    stop's check relies on) is given the value -1000: a node read there would
+    be the best move at once and change the path. The path must come out the
+    same. The window one node narrower on its high side must not pass (it is
+    caught on more than 10 of the problems).
+    """
+    from deep_learch_ros.planning.field_dstar import _extract, search_values
+    compared = caught = 0
+    for n, padded, start, goal in walled_problems(np.random.default_rng(11), 30, 6, 30, 0.3):
+        values = search_values(padded, *goal)
+        out = np.empty((20000, 2))
+        k, value, status = _extract(padded, values, *start, *goal, out)
+        if status != 0:
+            continue
+        path = out[:k].copy()
+        for narrower in (False, True):
+            keep = _read_window(path, n, n, reach_up=1 if narrower else 2)
+            poisoned = values.copy()
+            inner = poisoned[1:-1, 1:-1]
+            inner[~keep & np.isfinite(inner)] = -1000.0
+            again = np.empty((20000, 2))
+            k2, value2, status2 = _extract(padded, poisoned, *start, *goal, again)
+            same = status2 == 0 and k2 == k and np.array_equal(again[:k2], path)
+            if narrower:
+                caught += not same
+            else:
+                assert same
+                assert value2 == value
+                compared += 1
+    assert compared > 80
+    assert caught > 10
+
+
+def test_a_search_resumed_at_a_larger_margin_equals_one_run_to_it():
+    """Stopping at margin 1 and going on to 4 closes what a search run to 4 does, bit for bit."""
+    from deep_learch_ros.planning.field_dstar import (_search_begin, _search_expand,
+                                                      new_workspace)
+    from deep_learch_ros.planning.geometry import pad_cost
+    rng = np.random.default_rng(12)
+    for _ in range(20):
+        n = int(rng.integers(8, 40))
+        cost = rng.uniform(1, 9, (n, n))
+        cost[rng.random((n, n)) < 0.15] = np.inf
+        padded = pad_cost(cost)
+        start, goal = rng.uniform(0, n, 2), rng.uniform(0, n, 2)
+        results = []
+        for steps in ((1.0, 4.0), (4.0,)):
+            work = new_workspace(n, n)
+            size = _search_begin(padded, *goal, work, *start, 0.5)
+            start_key = np.inf
+            for margin in steps:
+                size, start_key = _search_expand(padded, work, size, *start, margin, start_key)
+            results.append((work[1].copy(), work[2].copy(), size, start_key))
+        (v1, c1, s1, k1), (v2, c2, s2, k2) = results
+        np.testing.assert_array_equal(c1, c2)
+        np.testing.assert_array_equal(v1, v2)
+        assert (s1, k1) == (s2, k2)
 
 
 def _closed_values(padded, start, goal, focus):

@@ -57,8 +57,12 @@ _SNAP = 1e-9
 # the search seeds those nodes with that segment's exact cost.
 SEED_RADIUS = 4
 # A single plan's search stops this many times the largest cell cost (plus the focus)
-# beyond the start's key (see _plan_one; the result does not depend on it, the time does).
-STOP_MARGIN = 5.0
+# beyond the start's key (see _plan_one; the result does not depend on it, the time does:
+# 3 passed extraction's check at once on 100 of 100 random pairs of a uniform and of a
+# random 1..9 map, 2.5 on 87 and 100, docs/results/planner.md) ...
+STOP_MARGIN = 3.0
+# ... and goes on with twice the margin this many times where it did not, then to its end.
+RETRIES = 3
 # A single plan's search orders its nodes by value plus FOCUS times the smallest
 # cell cost times the distance to the start (A*'s order), so it reaches the start
 # having expanded fewer nodes, and closes each node with the value Dijkstra's order
@@ -328,23 +332,25 @@ def _search_begin(padded, gx, gy, work, sx, sy, focus):
 
 
 @numba.njit(cache=True, nogil=True)
-def _search_expand(padded, work, size, sx, sy, margin):
+def _search_expand(padded, work, size, sx, sy, margin, start_key=np.inf):
     """
-    Expand nodes in order of key; returns the heap size left (0: exhausted).
+    Expand nodes in order of key; returns (heap size left (0: exhausted), start key).
 
     A node's key is its value plus the focus term :func:`_search_begin` set (0:
     Dijkstra's order; :data:`FOCUS` times the smallest cell cost times the
     distance to the start (sx, sy): A*'s, which closes every node with the same
     value, bit for bit). With a finite ``margin``, stop once the next key exceeds
     the first key closed among the corners of the cells around the start by
-    more than ``margin``: values closed so far are final, and the heap is left as
-    it is, so a later call with ``margin = inf`` finishes the same search.
+    more than ``margin`` (the start key: ``start_key`` if a call before closed
+    one, else the first closed here): values closed so far are final, and the
+    heap is left as it is, so a later call with the start key it returned and a
+    larger margin goes on with the same search (``inf``: to its end).
     """
     h = padded.shape[0] - 2
     w = padded.shape[1] - 2
     nw = w + 3
     key, value, closed, heap_keys, heap_items, cells, ahead = work
-    limit = np.inf
+    limit = start_key + margin
     r0, r1, c0, c1 = _touching_cells(sx, sy, h, w)
 
     # Flat offsets: node neighbours by direction, and per pair its nodes and
@@ -364,17 +370,18 @@ def _search_expand(padded, work, size, sx, sy, margin):
 
     while size > 0:
         if heap_keys[0] > limit:
-            return size
+            return size, start_key
         k_top, node, size = _heap_pop(heap_keys, heap_items, size)
         # A node's entries after its first (smallest key) are stale: skipped here.
         if closed[node]:
             continue
         closed[node] = True
         value[node] = key[node]
-        if limit == np.inf and margin < np.inf:
+        if start_key == np.inf and margin < np.inf:
             ni = node // nw
             nj = node - ni * nw
             if r0 <= ni - 1 <= r1 + 1 and c0 <= nj - 1 <= c1 + 1:
+                start_key = k_top
                 limit = k_top + margin
         for m in range(8):
             s = node - dir_off[m]
@@ -398,7 +405,7 @@ def _search_expand(padded, work, size, sx, sy, margin):
             if best < key[s]:
                 key[s] = best
                 size = _heap_push(heap_keys, heap_items, size, best + ahead[s], s)
-    return 0
+    return 0, start_key
 
 
 @numba.njit(cache=True, nogil=True)
@@ -407,18 +414,24 @@ def _reads_are_final(padded, closed, points):
     Whether every node value path extraction may have read around ``points`` is final.
 
     Extraction at a point reads the nodes of the cells it touches and, for its
-    lookahead, of the cells touching those cells' edges: all within two cells of
-    the point. A node is final if the search closed it, or if all four cells
-    around it are obstacles (its value is ``inf`` however long the search runs).
+    lookahead, of the cells touching those cells' edges: along an axis where the
+    point's coordinate v is a whole number f, nodes f - 2 to f + 2; elsewhere
+    floor(v) - 1 to floor(v) + 2. A node is final if the search closed it, or if
+    all four cells around it are obstacles (its value is ``inf`` however long
+    the search runs).
     """
     h = padded.shape[0] - 2
     w = padded.shape[1] - 2
     nw = w + 3
     for p in range(points.shape[0]):
-        fx = int(math.floor(points[p, 0]))
-        fy = int(math.floor(points[p, 1]))
-        for i in range(max(fy - 2, 0), min(fy + 3, h) + 1):
-            for j in range(max(fx - 2, 0), min(fx + 3, w) + 1):
+        x = points[p, 0]
+        y = points[p, 1]
+        fx = int(math.floor(x))
+        fy = int(math.floor(y))
+        i0 = fy - 2 if y == fy else fy - 1
+        j0 = fx - 2 if x == fx else fx - 1
+        for i in range(max(i0, 0), min(fy + 2, h) + 1):
+            for j in range(max(j0, 0), min(fx + 2, w) + 1):
                 if closed[(i + 1) * nw + j + 1]:
                     continue
                 if padded[i, j] == np.inf and padded[i, j + 1] == np.inf \
@@ -756,34 +769,39 @@ def _extract(padded, values, sx, sy, gx, gy, out):
 
 
 @numba.njit(cache=True, nogil=True)
-def _plan_one(padded, sx, sy, gx, gy, out, work, stop_margin=STOP_MARGIN):
+def _plan_one(padded, sx, sy, gx, gy, out, work, stop_margin):
     """
     Search and extraction for one problem: (n_points, value, cost, status).
 
     The search runs in A*'s order towards the start (``FOCUS``) and stops a
     margin beyond the start's key (``stop_margin`` times the largest finite
     cost plus the focus); the path is extracted from the values closed so far.
-    If extraction may have read a value the search had not finished, the search
-    runs to the end and the path is extracted again, so the result is always
-    the full search's.
+    If extraction may have read a value the search had not finished, the same
+    search goes on to twice the margin (and a cell more) and the path is
+    extracted again, up to :data:`RETRIES` times, then to the search's end: the
+    result is always the full search's.
     """
     low, top = _finite_range(padded)
     focus = FOCUS * low
     size = _search_begin(padded, gx, gy, work, sx, sy, focus)
     # Behind the start a key grows by up to the cost plus ``focus`` a cell: the
     # margin covers what extraction reads there as it did in Dijkstra's order.
-    size = _search_expand(padded, work, size, sx, sy, stop_margin * (top + focus))
+    margin = stop_margin * (top + focus)
+    size, start_key = _search_expand(padded, work, size, sx, sy, margin)
     values = work[1].reshape(padded.shape[0] + 1, padded.shape[1] + 1)
     n, value, status = _extract(padded, values, sx, sy, gx, gy, out)
-    if size > 0 and (status != OK or not _reads_are_final(padded, work[2], out[:n])):
-        _search_expand(padded, work, size, sx, sy, np.inf)
+    for retry in range(RETRIES + 1):
+        if size == 0 or (status == OK and _reads_are_final(padded, work[2], out[:n])):
+            break
+        margin = 2.0 * margin + top + focus if retry < RETRIES else np.inf
+        size, start_key = _search_expand(padded, work, size, sx, sy, margin, start_key)
         n, value, status = _extract(padded, values, sx, sy, gx, gy, out)
     cost = polyline_cost(padded, out[:n]) if status == OK else np.inf
     return n, value, cost, status
 
 
 @numba.njit(cache=True, nogil=True)
-def _plan_alone(padded, sx, sy, gx, gy, out, stop_margin=STOP_MARGIN):
+def _plan_alone(padded, sx, sy, gx, gy, out, stop_margin):
     """
     :func:`_plan_one` with a workspace of its own: what Python calls.
 
@@ -814,7 +832,7 @@ def _plan_batch(costs, map_index, starts, goals, out, n_points, values, path_cos
         for b in range(chunk * total // n_chunks, (chunk + 1) * total // n_chunks):
             padded[1:-1, 1:-1] = costs[map_index[b]]
             n, v, c, s = _plan_one(padded, starts[b, 0], starts[b, 1],
-                                   goals[b, 0], goals[b, 1], out[b], work)
+                                   goals[b, 0], goals[b, 1], out[b], work, STOP_MARGIN)
             n_points[b] = n
             values[b] = v
             path_costs[b] = c
@@ -1001,7 +1019,7 @@ def plan_validated(costs, starts, goals, map_index, chunk: int = 1024,
                 big = np.empty((_max_path_points(h, w), 2))
                 n, values[b], path_costs[b], status[b] = _plan_alone(
                     pad_cost(costs[map_index[b]]), starts[b, 0], starts[b, 1],
-                    goals[b, 0], goals[b, 1], big)
+                    goals[b, 0], goals[b, 1], big, STOP_MARGIN)
                 paths.append(big[:n].copy())
             else:
                 paths.append(out[k, :n_points[k]].copy())
@@ -1048,10 +1066,10 @@ def plan(cost, start, goal) -> Plan:
     h, w = cost.shape
     padded = pad_cost(cost)
     out = np.empty((_path_capacity(h, w), 2))
-    n, value, path_cost_, status = _plan_alone(padded, s[0], s[1], g[0], g[1], out)
+    n, value, path_cost_, status = _plan_alone(padded, *s, *g, out, STOP_MARGIN)
     if status == BUFFER_FULL:
         out = np.empty((_max_path_points(h, w), 2))
-        n, value, path_cost_, status = _plan_alone(padded, s[0], s[1], g[0], g[1], out)
+        n, value, path_cost_, status = _plan_alone(padded, *s, *g, out, STOP_MARGIN)
     if status == NO_PATH:
         raise NoPathError(f'the goal ({g[0]:g}, {g[1]:g}) cannot be reached from the start '
                           f'({s[0]:g}, {s[1]:g})')
