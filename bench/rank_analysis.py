@@ -18,6 +18,16 @@ cost whose values never tie (``untied_ceiling``), and the truth with its far fie
 tied only where the trained ``conv_only``'s field (``2 layers + 1`` cells square)
 sees nothing but free space (``field_ceiling``: where such a network's output is one
 value).
+
+On the moving-object set also the region ahead of the object (its true heading term
+above 0.01), split into the cells within the network's field of a heading pixel
+(``in_view``) and the rest (``out_of_view``): the rank correlation inside each part,
+the share of the free cells out of view, and the metric with the learned cost of
+that part replaced by the truth (times the scene's median learned over true cost).
+
+``--checkpoint CKPT --data NPZ`` scores a trained network (``deep-learch train``'s
+checkpoint) on the held-out scenes of that data set (the checkpoint's own split)
+instead of training one.
 """
 
 import argparse
@@ -26,9 +36,13 @@ import sys
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), '..'))
 
+from deep_learch_ros.learning.checkpoint import load_checkpoint  # noqa: E402
 from deep_learch_ros.learning.metrics import rank_correlation, untied_rank_ceiling  # noqa: E402
-from deep_learch_ros.learning.trainer import TrainConfig  # noqa: E402
-from deep_learch_ros.worlds.occupancy import FREE, OCCUPIED  # noqa: E402
+from deep_learch_ros.learning.trainer import (network_from_checkpoint,  # noqa: E402
+                                              predict_costs, TrainConfig)
+from deep_learch_ros.worlds.dataset import load_dataset, split_scenes  # noqa: E402
+from deep_learch_ros.worlds.occupancy import FREE, HEADING, OCCUPIED  # noqa: E402
+from deep_learch_ros.worlds.true_cost import chomp_cost, CostParams  # noqa: E402
 from learning_quality import add_run_arguments, parse_overrides, quality_trainer  # noqa: E402
 import numpy as np  # noqa: E402
 from scipy.ndimage import distance_transform_edt, maximum_filter  # noqa: E402
@@ -72,14 +86,62 @@ def rank_parts(costs: np.ndarray, dataset, field_radius: int) -> dict:
     return {k: float(np.mean(v)) if v else float('nan') for k, v in parts.items()}
 
 
+def heading_parts(costs: np.ndarray, dataset, field_radius: int) -> dict:
+    """
+    Return the rank correlation's parts ahead of the moving object (see the module).
+
+    ``costs`` [N, H, W]; the heading term is the true cost less its CHOMP part
+    (the data set's cost parameters).
+    """
+    params = CostParams(**dataset.params['scene']['cost'])
+    parts = {'in_view_within': [], 'out_of_view_within': [], 'out_of_view_share': [],
+             'truth_in_view': [], 'truth_out_of_view': []}
+    for s in range(dataset.n_scenes):
+        true = dataset.true_cost[s].astype(np.float64)
+        free = np.isfinite(true) & (dataset.occupancy[s] != OCCUPIED)
+        heading = np.zeros_like(true)
+        heading[free] = true[free] - chomp_cost(dataset.occupancy[s] == OCCUPIED, params)[free]
+        ahead = free & (heading > 0.01)
+        sees = maximum_filter(dataset.occupancy[s] == HEADING, size=2 * field_radius + 1)
+        c = costs[s]
+        scale = np.median(c[free] / true[free])
+        parts['out_of_view_share'].append((ahead & ~sees).sum() / free.sum())
+        for name, region in (('in_view', ahead & sees), ('out_of_view', ahead & ~sees)):
+            if region.sum() > 5 and np.ptp(true[region]) > 0:
+                parts[f'{name}_within'].append(rank_correlation(c[region], true[region]))
+            mixed = np.where(region, true * scale, c)
+            parts[f'truth_{name}'].append(rank_correlation(mixed[free], true[free]))
+    return {f'ahead_{k}': float(np.mean(v)) if v else float('nan') for k, v in parts.items()}
+
+
+def trained_costs(checkpoint: str, data: str):
+    """Return (learned costs [N, H, W], held-out data set, config) of a checkpoint."""
+    dataset = load_dataset(data)
+    net, config = network_from_checkpoint(load_checkpoint(checkpoint),
+                                          dataset.occupancy.shape[1])
+    _, val = split_scenes(dataset.n_scenes, config.validation_fraction, config.split_seed)
+    held_out = dataset.subset(val)
+    return predict_costs(net, held_out.occupancy), held_out, config
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
     add_run_arguments(parser, scenes=400, iterations=15)
+    parser.add_argument('--checkpoint', help='score this trained network, do not train')
+    parser.add_argument('--data', help="the checkpoint's data set (.npz)")
     args = parser.parse_args(argv)
-    config = TrainConfig.for_kind(args.kind, **parse_overrides(args.set))
-    trainer = quality_trainer(args.kind, args.scenes, args.seed, config, args.compile)
-    trainer.run(args.iterations)
-    parts = rank_parts(trainer.costs(trainer.val.inputs), trainer.val.data, config.layers)
+    if args.checkpoint:
+        if not args.data:
+            parser.error('--checkpoint needs --data')
+        costs, held_out, config = trained_costs(args.checkpoint, args.data)
+    else:
+        config = TrainConfig.for_kind(args.kind, **parse_overrides(args.set))
+        trainer = quality_trainer(args.kind, args.scenes, args.seed, config, args.compile)
+        trainer.run(args.iterations)
+        costs, held_out = trainer.costs(trainer.val.inputs), trainer.val.data
+    parts = rank_parts(costs, held_out, config.layers)
+    if held_out.kind == 'moving_object':
+        parts.update(heading_parts(costs, held_out, config.layers))
     for key, value in parts.items():
         print(f'{key:>24}: {value:.4f}')
 
