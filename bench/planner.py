@@ -31,18 +31,24 @@ from scipy.sparse.csgraph import dijkstra  # noqa: E402
 @numba.njit(cache=True)
 def plain_dijkstra(padded, gx, gy):
     """
-    8-connected Dijkstra from the goal with Field D*'s heap, seeds and workspace.
+    8-connected Dijkstra from the goal with Field D*'s queue, seeds and workspace.
 
     A neighbour s of the node closed gets one candidate: the node's value plus the
     axis move's cheaper cell beside the edge, or sqrt(2) times the diagonal's cell.
-    Returns the flat node values. The workspace is made here, as ``plan`` makes its
-    own (one held by Python may fail to unbox from numba's cache).
+    The queue is the one the search chose (buckets, or the heap where the costs
+    range too widely). Returns the flat node values. The workspace is made here,
+    as ``plan`` makes its own (one held by Python may fail to unbox from numba's
+    cache).
     """
     w = padded.shape[1] - 2
     nw = w + 3
     work = field_dstar.new_workspace(padded.shape[0] - 2, w)
-    key, value, closed, heap_keys, heap_items, cells, _ = work
+    key, value, closed, heap_keys, heap_items, cells, _, links, buckets, queue = work
     size = field_dstar._search_begin(padded, gx, gy, work, 0.0, 0.0, 0.0)
+    width = queue[0]
+    mask = int(queue[1])
+    current = int(queue[2])
+    used = int(queue[3])
     offset = np.empty(8, dtype=np.int64)
     cell_a = np.empty(8, dtype=np.int64)      # cells beside the move s -> node, from s
     cell_b = np.empty(8, dtype=np.int64)
@@ -59,7 +65,13 @@ def plain_dijkstra(padded, gx, gy):
             cell_a[m] = min(di, 0) * nw - 1
             cell_b[m] = min(di, 0) * nw
     while size > 0:
-        _, node, size = field_dstar._heap_pop(heap_keys, heap_items, size)
+        if mask == 0:
+            _, node, size = field_dstar._heap_pop(heap_keys, heap_items, size)
+        else:
+            while buckets[current & mask] < 0:
+                current += 1
+            node = field_dstar._bucket_pop(heap_items, links, buckets, current & mask)
+            size -= 1
         if closed[node]:
             continue
         closed[node] = True
@@ -75,7 +87,12 @@ def plain_dijkstra(padded, gx, gy):
                 v = g + min(cells[s + cell_a[m]], cells[s + cell_b[m]])
             if v < key[s]:
                 key[s] = v
-                size = field_dstar._heap_push(heap_keys, heap_items, size, v, s)
+                if mask == 0:
+                    size = field_dstar._heap_push(heap_keys, heap_items, size, v, s)
+                else:
+                    used = field_dstar._bucket_push(heap_items, links, buckets, used,
+                                                    int(v / width) & mask, s)
+                    size += 1
     return value
 
 

@@ -476,7 +476,7 @@ def _closed_values(padded, start, goal, focus):
                                                       new_workspace)
     work = new_workspace(padded.shape[0] - 2, padded.shape[1] - 2)
     size = _search_begin(padded, *goal, work, *start, focus)
-    _search_expand(padded, work, size, *start, np.inf)
+    _search_expand(padded, work, size, *start, np.inf, np.inf)
     return work[1].copy(), work[2].copy()
 
 
@@ -510,6 +510,50 @@ def test_the_focused_search_closes_every_node_with_dijkstras_value():
     assert broken > 10
 
 
+def _queue_values(padded, start, goal, focus, heap):
+    """Values of a whole search and whether it chose buckets; ``heap``: forced back to the heap."""
+    from deep_learch_ros.planning.field_dstar import (_search_begin, _search_expand,
+                                                      new_workspace)
+    work = new_workspace(padded.shape[0] - 2, padded.shape[1] - 2)
+    size = _search_begin(padded, *goal, work, *start, focus)
+    chose_buckets = work[9][1] != 0
+    if heap:        # the seeds are still the heap's entries: set the queue back to it
+        work[9][1] = 0.0
+    _search_expand(padded, work, size, *start, np.inf, np.inf)
+    return work[1].copy(), chose_buckets
+
+
+def test_the_bucket_queue_gives_the_heaps_values_bit_for_bit():
+    """
+    Where the costs let the search keep its queue in buckets, the values are the heap's.
+
+    Random maps with obstacles, costs from 1.2:1 to 200:1, Dijkstra's order and
+    A*'s; the reference is the same search with the queue set back to the heap
+    after seeding. Costs spanning 10^6:1 would need too many buckets: the heap.
+    """
+    from deep_learch_ros.planning.field_dstar import FOCUS
+    from deep_learch_ros.planning.geometry import pad_cost
+    rng = np.random.default_rng(13)
+    in_buckets = 0
+    for trial in range(40):
+        n = int(rng.integers(5, 40))
+        cost = rng.uniform(1.0, float(rng.choice([1.2, 10.0, 200.0])), (n, n))
+        cost[rng.random((n, n)) < rng.choice([0.0, 0.15, 0.3])] = np.inf
+        padded = pad_cost(cost)
+        start, goal = rng.uniform(0, n, 2), rng.uniform(0, n, 2)
+        if trial % 4 == 0:
+            start, goal = np.floor(start), np.floor(goal)
+        for focus in (0.0, FOCUS * cost[np.isfinite(cost)].min()):
+            buckets, chose = _queue_values(padded, start, goal, focus, heap=False)
+            heap, _ = _queue_values(padded, start, goal, focus, heap=True)
+            np.testing.assert_array_equal(buckets, heap)
+            in_buckets += chose
+    assert in_buckets > 60
+    wide = np.exp(rng.uniform(0.0, np.log(1e6), (20, 20)))
+    _, chose = _queue_values(pad_cost(wide), (0.5, 0.5), (19.5, 19.5), 0.0, heap=False)
+    assert not chose
+
+
 def test_the_focused_single_plan_closes_fewer_nodes_on_open_ground():
     """On a uniform map a short plan's search stops after a fraction of the nodes."""
     from deep_learch_ros.planning.field_dstar import (_extract, _search_begin, _search_expand,
@@ -520,7 +564,7 @@ def test_the_focused_single_plan_closes_fewer_nodes_on_open_ground():
     for focus in (0.0, 0.5):
         work = new_workspace(64, 64)
         size = _search_begin(padded, 40.0, 40.0, work, 20.0, 20.0, focus)
-        _search_expand(padded, work, size, 20.0, 20.0, 5 * (1 + focus))
+        _search_expand(padded, work, size, 20.0, 20.0, 5 * (1 + focus), np.inf)
         closed[focus] = int(work[2].sum()) - 4 * 66     # less the closed border ring
         out = np.empty((1000, 2))
         n, _, status = _extract(padded, work[1].reshape(67, 67), 20.0, 20.0, 40.0, 40.0, out)

@@ -72,6 +72,15 @@ RETRIES = 3
 # crossing (r + e - f in compute_cost) and 1 for its diagonal end, must exceed the
 # key's distance term's fall, FOCUS times c_min times 1 or sqrt(2): FOCUS < 0.586.
 FOCUS = 0.5
+# The search's queue is a bucket queue (Dial's) where the map's costs allow it, else the
+# 4-ary heap. Buckets BUCKET_SHARE as wide as the least rise of a key over a neighbour it
+# is computed from ((2 - sqrt 2) c_min less the focus's fall, from the bound above) keep
+# that neighbour in an earlier bucket, so the order within a bucket does not matter:
+# the values are the heap's, bit for bit (tested; twice that width breaks it). The live
+# keys span at most the seeds' spread and one move: past BUCKETS_MAX buckets (costs that
+# range widely) the heap is used.
+BUCKET_SHARE = 0.9
+BUCKETS_MAX = 1 << 14
 
 # Status codes of the compiled planner.
 OK = 0
@@ -241,16 +250,22 @@ def new_workspace(h, w):
     """
     Arrays one search on an [H, W] map needs; reuse them across searches.
 
-    (key, value, closed, heap keys, heap items, cells, focus terms): ``cells``
-    holds the padded cost map in the nodes' row stride, ``focus terms`` what each
-    node's heap key adds to its value (see :func:`_search_begin`).
+    (key, value, closed, heap keys, heap items, cells, focus terms, links,
+    buckets, queue): ``cells`` holds the padded cost map in the nodes' row
+    stride, ``focus terms`` what each node's key adds to its value (see
+    :func:`_search_begin`). The queue is the heap (keys, items) or the bucket
+    queue: entry e holds node ``items[e]`` and the next entry of its bucket
+    ``links[e]``; ``buckets`` the first entry of each bucket (-1: none);
+    ``queue`` (bucket width, bucket mask (0: the heap), current bucket, entries
+    used).
     """
     n_nodes = (h + 3) * (w + 3)
     # Each node is pushed at most once per neighbour's expansion, plus seeds.
     cap = 9 * n_nodes + 16
     return (np.empty(n_nodes), np.empty(n_nodes), np.empty(n_nodes, dtype=np.bool_),
             np.empty(cap), np.empty(cap, dtype=np.int64), np.empty(n_nodes),
-            np.empty(n_nodes))
+            np.empty(n_nodes), np.empty(cap, dtype=np.int64),
+            np.empty(BUCKETS_MAX, dtype=np.int64), np.zeros(4))
 
 
 @numba.njit(cache=True, nogil=True)
@@ -275,22 +290,22 @@ def search_into(padded, gx, gy, work):
     next search overwrites.
     """
     size = _search_begin(padded, gx, gy, work, 0.0, 0.0, 0.0)
-    _search_expand(padded, work, size, 0.0, 0.0, np.inf)
+    _search_expand(padded, work, size, 0.0, 0.0, np.inf, np.inf)
     return work[1]
 
 
 @numba.njit(cache=True, nogil=True)
 def _search_begin(padded, gx, gy, work, sx, sy, focus):
     """
-    Reset ``work`` and seed the nodes around the goal; returns the heap size.
+    Reset ``work`` and seed the nodes around the goal; returns the queue's size.
 
-    A node's heap key is its value plus ``focus`` times its distance to the start
+    A node's key is its value plus ``focus`` times its distance to the start
     (sx, sy): that term is computed here, once a node, for :func:`_search_expand`.
     """
     h = padded.shape[0] - 2
     w = padded.shape[1] - 2
     nw = w + 3
-    key, value, closed, heap_keys, heap_items, cells, ahead = work
+    key, value, closed, heap_keys, heap_items, cells, ahead = work[:7]
     ahead[:] = 0.0
     if focus > 0.0:
         for i in range(h + 1):
@@ -328,13 +343,68 @@ def _search_begin(padded, gx, gy, work, sx, sy, focus):
             if v < key[node] and not closed[node]:
                 key[node] = v
                 size = _heap_push(heap_keys, heap_items, size, v + ahead[node], node)
+    _queue_choose(padded, work, size, focus)
     return size
 
 
 @numba.njit(cache=True, nogil=True)
-def _search_expand(padded, work, size, sx, sy, margin, start_key=np.inf):
+def _queue_choose(padded, work, size, focus):
     """
-    Expand nodes in order of key; returns (heap size left (0: exhausted), start key).
+    Move the seeds (``size`` heap entries) into a bucket queue where the costs allow.
+
+    See :data:`BUCKET_SHARE`: the width is that share of the least rise of a key,
+    (2 - sqrt 2) c_min - ``focus``; the live keys span at most the seeds' (a
+    segment of up to 4 sqrt 2 cells, the focus term over 8 sqrt 2) plus one
+    move's rise (sqrt 2 times the largest cost plus the focus).
+    """
+    heap_keys, links, buckets, queue = work[3], work[7], work[8], work[9]
+    low, top = _finite_range(padded)
+    width = BUCKET_SHARE * ((2.0 - SQRT2) * low - focus)
+    queue[1] = 0.0
+    if size == 0 or not width > 0.0:
+        return
+    span = SQRT2 * (4.0 * top + 8.0 * focus + top + focus)
+    need = span / width + 2.0
+    if need > BUCKETS_MAX:
+        return
+    n = 1
+    while n < need:
+        n *= 2
+    buckets[:n] = -1
+    first = np.inf
+    for e in range(size):
+        first = min(first, heap_keys[e])
+    queue[0] = width
+    queue[1] = n - 1
+    queue[2] = int(first / width)
+    queue[3] = size
+    for e in range(size):       # the entries are the heap's, in place
+        slot = int(heap_keys[e] / width) & (n - 1)
+        links[e] = buckets[slot]
+        buckets[slot] = e
+
+
+@numba.njit(cache=True, nogil=True, inline='always')
+def _bucket_push(items, links, buckets, used, slot, node):
+    """Put ``node`` first in bucket ``slot`` as entry ``used``; returns the entries used."""
+    items[used] = node
+    links[used] = buckets[slot]
+    buckets[slot] = used
+    return used + 1
+
+
+@numba.njit(cache=True, nogil=True, inline='always')
+def _bucket_pop(items, links, buckets, slot):
+    """Take the first entry of bucket ``slot`` out; returns its node."""
+    e = buckets[slot]
+    buckets[slot] = links[e]
+    return items[e]
+
+
+@numba.njit(cache=True, nogil=True)
+def _search_expand(padded, work, size, sx, sy, margin, start_key):
+    """
+    Expand nodes in order of key; returns (queue size left (0: exhausted), start key).
 
     A node's key is its value plus the focus term :func:`_search_begin` set (0:
     Dijkstra's order; :data:`FOCUS` times the smallest cell cost times the
@@ -342,15 +412,22 @@ def _search_expand(padded, work, size, sx, sy, margin, start_key=np.inf):
     value, bit for bit). With a finite ``margin``, stop once the next key exceeds
     the first key closed among the corners of the cells around the start by
     more than ``margin`` (the start key: ``start_key`` if a call before closed
-    one, else the first closed here): values closed so far are final, and the
-    heap is left as it is, so a later call with the start key it returned and a
-    larger margin goes on with the same search (``inf``: to its end).
+    one, else ``inf`` and the first closed here): values closed so far are final,
+    and the queue is left as it is, so a later call with the start key it returned
+    and a larger margin goes on with the same search (``inf``: to its end). Every
+    argument is passed: numba's specialisation for an omitted default argument ran
+    a plan 1.4x slower (docs/results/planner.md).
     """
     h = padded.shape[0] - 2
     w = padded.shape[1] - 2
     nw = w + 3
-    key, value, closed, heap_keys, heap_items, cells, ahead = work
+    key, value, closed, heap_keys, heap_items, cells, ahead, links, buckets, queue = work
     limit = start_key + margin
+    # The bucket queue's state (see new_workspace), kept in locals while expanding.
+    width = queue[0]
+    mask = int(queue[1])
+    current = int(queue[2])
+    used = int(queue[3])
     r0, r1, c0, c1 = _touching_cells(sx, sy, h, w)
 
     # Flat offsets: node neighbours by direction, and per pair its nodes and
@@ -369,9 +446,21 @@ def _search_expand(padded, work, size, sx, sy, margin, start_key=np.inf):
         b_off[k] = _CELL_B[k, 0] * nw + _CELL_B[k, 1]
 
     while size > 0:
-        if heap_keys[0] > limit:
-            return size, start_key
-        k_top, node, size = _heap_pop(heap_keys, heap_items, size)
+        if mask == 0:
+            if heap_keys[0] > limit:
+                return size, start_key
+            k_top, node, size = _heap_pop(heap_keys, heap_items, size)
+        else:
+            while buckets[current & mask] < 0:
+                current += 1
+            if current * width > limit:
+                queue[2] = current
+                queue[3] = used
+                return size, start_key
+            node = _bucket_pop(heap_items, links, buckets, current & mask)
+            size -= 1
+            # A node's first entry out of the buckets is its least: its present key.
+            k_top = key[node] + ahead[node]
         # A node's entries after its first (smallest key) are stale: skipped here.
         if closed[node]:
             continue
@@ -404,7 +493,16 @@ def _search_expand(padded, work, size, sx, sy, margin, start_key=np.inf):
                     best = v
             if best < key[s]:
                 key[s] = best
-                size = _heap_push(heap_keys, heap_items, size, best + ahead[s], s)
+                if mask == 0:
+                    size = _heap_push(heap_keys, heap_items, size, best + ahead[s], s)
+                else:
+                    # Not below the current bucket (the bound keeps it above; should
+                    # rounding not, the entry waits in the current bucket, not lost).
+                    slot = max(int((best + ahead[s]) / width), current) & mask
+                    used = _bucket_push(heap_items, links, buckets, used, slot, s)
+                    size += 1
+    queue[2] = current
+    queue[3] = used
     return 0, start_key
 
 
@@ -787,7 +885,7 @@ def _plan_one(padded, sx, sy, gx, gy, out, work, stop_margin):
     # Behind the start a key grows by up to the cost plus ``focus`` a cell: the
     # margin covers what extraction reads there as it did in Dijkstra's order.
     margin = stop_margin * (top + focus)
-    size, start_key = _search_expand(padded, work, size, sx, sy, margin)
+    size, start_key = _search_expand(padded, work, size, sx, sy, margin, np.inf)
     values = work[1].reshape(padded.shape[0] + 1, padded.shape[1] + 1)
     n, value, status = _extract(padded, values, sx, sy, gx, gy, out)
     for retry in range(RETRIES + 1):
