@@ -44,7 +44,8 @@ def plain_dijkstra(padded, gx, gy):
     nw = w + 3
     work = field_dstar.new_workspace(padded.shape[0] - 2, w)
     key, value, closed, heap_keys, heap_items, cells, _, links, buckets, queue = work
-    size = field_dstar._search_begin(padded, gx, gy, work, 0.0, 0.0, 0.0)
+    size = field_dstar._search_begin(padded, gx, gy, work, 0.0, 0.0, 0.0,
+                                     *field_dstar._finite_range(padded))
     width = queue[0]
     mask = int(queue[1])
     current = int(queue[2])

@@ -446,8 +446,8 @@ def test_extraction_reads_no_node_outside_the_window_the_early_stop_checks():
 
 def test_a_search_resumed_at_a_larger_margin_equals_one_run_to_it():
     """Stopping at margin 1 and going on to 4 closes what a search run to 4 does, bit for bit."""
-    from deep_learch_ros.planning.field_dstar import (_search_begin, _search_expand,
-                                                      new_workspace)
+    from deep_learch_ros.planning.field_dstar import (_finite_range, _search_begin,
+                                                      _search_expand, new_workspace)
     from deep_learch_ros.planning.geometry import pad_cost
     rng = np.random.default_rng(12)
     for _ in range(20):
@@ -459,7 +459,7 @@ def test_a_search_resumed_at_a_larger_margin_equals_one_run_to_it():
         results = []
         for steps in ((1.0, 4.0), (4.0,)):
             work = new_workspace(n, n)
-            size = _search_begin(padded, *goal, work, *start, 0.5)
+            size = _search_begin(padded, *goal, work, *start, 0.5, *_finite_range(padded))
             start_key = np.inf
             for margin in steps:
                 size, start_key = _search_expand(padded, work, size, *start, margin, start_key)
@@ -472,10 +472,10 @@ def test_a_search_resumed_at_a_larger_margin_equals_one_run_to_it():
 
 def _closed_values(padded, start, goal, focus):
     """Run one search to the end in key order value + focus * distance to start."""
-    from deep_learch_ros.planning.field_dstar import (_search_begin, _search_expand,
-                                                      new_workspace)
+    from deep_learch_ros.planning.field_dstar import (_finite_range, _search_begin,
+                                                      _search_expand, new_workspace)
     work = new_workspace(padded.shape[0] - 2, padded.shape[1] - 2)
-    size = _search_begin(padded, *goal, work, *start, focus)
+    size = _search_begin(padded, *goal, work, *start, focus, *_finite_range(padded))
     _search_expand(padded, work, size, *start, np.inf, np.inf)
     return work[1].copy(), work[2].copy()
 
@@ -512,10 +512,10 @@ def test_the_focused_search_closes_every_node_with_dijkstras_value():
 
 def _queue_values(padded, start, goal, focus, heap):
     """Values of a whole search and whether it chose buckets; ``heap``: forced back to the heap."""
-    from deep_learch_ros.planning.field_dstar import (_search_begin, _search_expand,
-                                                      new_workspace)
+    from deep_learch_ros.planning.field_dstar import (_finite_range, _search_begin,
+                                                      _search_expand, new_workspace)
     work = new_workspace(padded.shape[0] - 2, padded.shape[1] - 2)
-    size = _search_begin(padded, *goal, work, *start, focus)
+    size = _search_begin(padded, *goal, work, *start, focus, *_finite_range(padded))
     chose_buckets = work[9][1] != 0
     if heap:        # the seeds are still the heap's entries: set the queue back to it
         work[9][1] = 0.0
@@ -556,14 +556,14 @@ def test_the_bucket_queue_gives_the_heaps_values_bit_for_bit():
 
 def test_the_focused_single_plan_closes_fewer_nodes_on_open_ground():
     """On a uniform map a short plan's search stops after a fraction of the nodes."""
-    from deep_learch_ros.planning.field_dstar import (_extract, _search_begin, _search_expand,
-                                                      new_workspace)
+    from deep_learch_ros.planning.field_dstar import (_extract, _finite_range, _search_begin,
+                                                      _search_expand, new_workspace)
     from deep_learch_ros.planning.geometry import pad_cost
     padded = pad_cost(np.ones((64, 64)))
     closed = {}
     for focus in (0.0, 0.5):
         work = new_workspace(64, 64)
-        size = _search_begin(padded, 40.0, 40.0, work, 20.0, 20.0, focus)
+        size = _search_begin(padded, 40.0, 40.0, work, 20.0, 20.0, focus, *_finite_range(padded))
         _search_expand(padded, work, size, 20.0, 20.0, 5 * (1 + focus), np.inf)
         closed[focus] = int(work[2].sum()) - 4 * 66     # less the closed border ring
         out = np.empty((1000, 2))

@@ -289,18 +289,21 @@ def search_into(padded, gx, gy, work):
     Returns the flat values [(H + 3) * (W + 3)], a view of ``work`` that the
     next search overwrites.
     """
-    size = _search_begin(padded, gx, gy, work, 0.0, 0.0, 0.0)
+    low, top = _finite_range(padded)
+    size = _search_begin(padded, gx, gy, work, 0.0, 0.0, 0.0, low, top)
     _search_expand(padded, work, size, 0.0, 0.0, np.inf, np.inf)
     return work[1]
 
 
 @numba.njit(cache=True, nogil=True)
-def _search_begin(padded, gx, gy, work, sx, sy, focus):
+def _search_begin(padded, gx, gy, work, sx, sy, focus, low, top):
     """
     Reset ``work`` and seed the nodes around the goal; returns the queue's size.
 
     A node's key is its value plus ``focus`` times its distance to the start
     (sx, sy): that term is computed here, once a node, for :func:`_search_expand`.
+    ``low``, ``top``: the map's smallest and largest finite cost
+    (:func:`_finite_range`), which size the bucket queue.
     """
     h = padded.shape[0] - 2
     w = padded.shape[1] - 2
@@ -343,12 +346,12 @@ def _search_begin(padded, gx, gy, work, sx, sy, focus):
             if v < key[node] and not closed[node]:
                 key[node] = v
                 size = _heap_push(heap_keys, heap_items, size, v + ahead[node], node)
-    _queue_choose(padded, work, size, focus)
+    _queue_choose(work, size, focus, low, top)
     return size
 
 
 @numba.njit(cache=True, nogil=True)
-def _queue_choose(padded, work, size, focus):
+def _queue_choose(work, size, focus, low, top):
     """
     Move the seeds (``size`` heap entries) into a bucket queue where the costs allow.
 
@@ -358,7 +361,6 @@ def _queue_choose(padded, work, size, focus):
     move's rise (sqrt 2 times the largest cost plus the focus).
     """
     heap_keys, links, buckets, queue = work[3], work[7], work[8], work[9]
-    low, top = _finite_range(padded)
     width = BUCKET_SHARE * ((2.0 - SQRT2) * low - focus)
     queue[1] = 0.0
     if size == 0 or not width > 0.0:
@@ -881,7 +883,7 @@ def _plan_one(padded, sx, sy, gx, gy, out, work, stop_margin):
     """
     low, top = _finite_range(padded)
     focus = FOCUS * low
-    size = _search_begin(padded, gx, gy, work, sx, sy, focus)
+    size = _search_begin(padded, gx, gy, work, sx, sy, focus, low, top)
     # Behind the start a key grows by up to the cost plus ``focus`` a cell: the
     # margin covers what extraction reads there as it did in Dijkstra's order.
     margin = stop_margin * (top + focus)
