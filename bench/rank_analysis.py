@@ -26,8 +26,9 @@ the share of the free cells out of view, and the metric with the learned cost of
 that part replaced by the truth (times the scene's median learned over true cost).
 
 ``--checkpoint CKPT --data NPZ`` scores a trained network (``deep-learch train``'s
-checkpoint) on the held-out scenes of that data set (the checkpoint's own split)
-instead of training one.
+checkpoint) on the held-out scenes of its own data set (the run's split, as
+``deep-learch evaluate`` takes them; on every scene of another data set) instead of
+training one.
 """
 
 import argparse
@@ -38,9 +39,8 @@ sys.path.insert(0, os.path.join(os.path.dirname(__file__), '..'))
 
 from deep_learch_ros.learning.checkpoint import load_checkpoint  # noqa: E402
 from deep_learch_ros.learning.metrics import rank_correlation, untied_rank_ceiling  # noqa: E402
-from deep_learch_ros.learning.trainer import (network_from_checkpoint,  # noqa: E402
-                                              predict_costs, TrainConfig)
-from deep_learch_ros.worlds.dataset import load_dataset, split_scenes  # noqa: E402
+from deep_learch_ros.learning.trainer import held_out_costs, TrainConfig  # noqa: E402
+from deep_learch_ros.worlds.dataset import load_dataset  # noqa: E402
 from deep_learch_ros.worlds.occupancy import FREE, HEADING, OCCUPIED  # noqa: E402
 from deep_learch_ros.worlds.true_cost import chomp_cost, CostParams  # noqa: E402
 from learning_quality import add_run_arguments, parse_overrides, quality_trainer  # noqa: E402
@@ -116,12 +116,9 @@ def heading_parts(costs: np.ndarray, dataset, field_radius: int) -> dict:
 
 def trained_costs(checkpoint: str, data: str):
     """Return (learned costs [N, H, W], held-out data set, config) of a checkpoint."""
-    dataset = load_dataset(data)
-    net, config = network_from_checkpoint(load_checkpoint(checkpoint),
-                                          dataset.occupancy.shape[1])
-    _, val = split_scenes(dataset.n_scenes, config.validation_fraction, config.split_seed)
-    held_out = dataset.subset(val)
-    return predict_costs(net, held_out.occupancy), held_out, config
+    state = load_checkpoint(checkpoint)
+    costs, held_out = held_out_costs(state, load_dataset(data))
+    return costs, held_out, TrainConfig.from_dict(dict(state['config']))
 
 
 def main(argv=None):

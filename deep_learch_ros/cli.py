@@ -250,7 +250,8 @@ def _training_figures(runs, dataset, out, device):
     best = max((n for n in runs if n != 'single_step'),
                key=lambda n: runs[n][0].inner_steps, default='single_step')
     from .learning.costmaps import planning_costs
-    costs, val = _held_out_costs(load_checkpoint(checkpoint_path(out, best)), dataset, device)
+    from .learning.trainer import held_out_costs
+    costs, val = held_out_costs(load_checkpoint(checkpoint_path(out, best)), dataset, device)
     shown = list(range(min(3, val.n_scenes)))
     costs = planning_costs(costs[shown], val.occupancy[shown], runs[best][0].lethal_occupied)
     save_cost_comparison(val.occupancy[shown], val.true_cost[shown], costs,
@@ -258,27 +259,16 @@ def _training_figures(runs, dataset, out, device):
                          demos=[[val.demo(d) for d in val.demos_of(s)[:4]] for s in shown])
 
 
-def _held_out_costs(state, dataset, device, scenes='validation'):
-    """Return (learned costs [N, H, W], the data set they are for) of a checkpoint."""
-    from .learning.trainer import data_fingerprint, network_from_checkpoint, predict_costs
-    from .worlds import split_scenes
-    net, config = network_from_checkpoint(state, dataset.occupancy.shape[1], device)
-    if scenes == 'validation' and state['data'] == data_fingerprint(dataset):
-        _, val = split_scenes(dataset.n_scenes, config.validation_fraction, config.split_seed)
-        dataset = dataset.subset(val)
-    return predict_costs(net, dataset.occupancy), dataset
-
-
 def cmd_evaluate(args) -> int:
     """Print a checkpoint's held-out metrics as a table and JSON."""
     from .learning.checkpoint import CheckpointError, load_checkpoint
     from .learning.functional_gradient import margin_maps
     from .learning.metrics import evaluate
-    from .learning.trainer import TrainConfig
+    from .learning.trainer import held_out_costs, TrainConfig
     dataset = _load_dataset(args.data)
     try:
         state = load_checkpoint(args.checkpoint)
-        costs, held_out = _held_out_costs(state, dataset, args.device, args.scenes)
+        costs, held_out = held_out_costs(state, dataset, args.device, args.scenes)
         config = TrainConfig.from_dict(dict(state['config']))
     except CheckpointError as exc:
         raise CommandError(str(exc))
