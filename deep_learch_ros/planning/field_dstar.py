@@ -572,7 +572,7 @@ def _add_candidate(cand, n, step, rest, qx, qy):
 
 
 @numba.njit(cache=True, nogil=True)
-def _moves_from_point(padded, values, px, py, gx, gy, cand):
+def _moves_from_point(padded, values, px, py, gx, gy, cand, corners):
     """
     List the moves from a point p that is not a node, scored by interpolated values.
 
@@ -582,7 +582,9 @@ def _moves_from_point(padded, values, px, py, gx, gy, cand):
     its stationary point ``t = t0 - k d / sqrt(c^2 - k^2)``, with ``t0`` and ``d``
     the foot and length of the perpendicular from p and ``k = g_B - g_A``.
     Also the goal, if p lies in its seeded window. Fills ``cand`` [K, 4] with rows
-    (score, qx, qy, step cost) and returns K.
+    (score, qx, qy, step cost) and returns K. ``corners`` [3, 3] is scratch: the
+    segment cost from p to each corner of the (at most 2 x 2) touched cells, which
+    the cells' edges share (6 segments where the edges name 16).
     """
     h = padded.shape[0] - 2
     w = padded.shape[1] - 2
@@ -590,6 +592,9 @@ def _moves_from_point(padded, values, px, py, gx, gy, cand):
     if _near_goal(px, py, gx, gy):
         n = _add_candidate(cand, n, segment_cost(padded, px, py, gx, gy), 0.0, gx, gy)
     r0, r1, c0, c1 = _touching_cells(px, py, h, w)
+    for i in range(r1 - r0 + 2):
+        for j in range(c1 - c0 + 2):
+            corners[i, j] = segment_cost(padded, px, py, float(c0 + j), float(r0 + i))
     for r in range(r0, r1 + 1):
         for c in range(c0, c1 + 1):
             cost = padded[r + 1, c + 1]
@@ -605,8 +610,8 @@ def _moves_from_point(padded, values, px, py, gx, gy, cand):
                 ga = values[ai + 1, aj + 1]
                 gb = values[bi + 1, bj + 1]
                 ax, ay, bx, by = float(aj), float(ai), float(bj), float(bi)
-                n = _add_candidate(cand, n, segment_cost(padded, px, py, ax, ay), ga, ax, ay)
-                n = _add_candidate(cand, n, segment_cost(padded, px, py, bx, by), gb, bx, by)
+                n = _add_candidate(cand, n, corners[ai - r0, aj - c0], ga, ax, ay)
+                n = _add_candidate(cand, n, corners[bi - r0, bj - c0], gb, bx, by)
                 if cost < np.inf and ga < np.inf and gb < np.inf:
                     ex = bx - ax
                     ey = by - ay
@@ -623,14 +628,14 @@ def _moves_from_point(padded, values, px, py, gx, gy, cand):
 
 
 @numba.njit(cache=True, nogil=True)
-def _point_value(padded, values, qx, qy, gx, gy, cand):
+def _point_value(padded, values, qx, qy, gx, gy, cand, corners):
     """Value of any point: a node's own, else the best move's interpolated score."""
     if qx == gx and qy == gy:
         return 0.0
     if _is_node(qx, qy):
         return values[int(qy) + 1, int(qx) + 1]
     best = np.inf
-    for m in range(_moves_from_point(padded, values, qx, qy, gx, gy, cand)):
+    for m in range(_moves_from_point(padded, values, qx, qy, gx, gy, cand, corners)):
         best = min(best, cand[m, 0])
     return best
 
@@ -660,6 +665,7 @@ def extract_path(padded, values, sx, sy, gx, gy, out):
     cap = out.shape[0]
     cand = np.empty((32, 4))
     ahead = np.empty((32, 4))
+    corners = np.empty((3, 3))
     # Nodes the path has passed: never moved to again, so the path cannot cycle
     # between nodes whose interpolated values the lookahead does not confirm.
     visited = np.zeros((h + 1, w + 1), dtype=np.bool_)
@@ -714,7 +720,7 @@ def extract_path(padded, values, sx, sy, gx, gy, out):
                 if kind == 3:
                     x = _snap(s1j + t * (s2j - s1j))
                     y = _snap(s1i + t * (s2i - s1i))
-                    rest = _point_value(padded, values, x, y, gx, gy, ahead)
+                    rest = _point_value(padded, values, x, y, gx, gy, ahead, corners)
                     v = c * math.sqrt(1.0 + t * t) + rest
                     if v < best:
                         best = v
@@ -725,7 +731,7 @@ def extract_path(padded, values, sx, sy, gx, gy, out):
                     qy = _snap(i + t * (s1i - i))
                     q2x, q2y = float(s2j), float(s2i)
         else:
-            m_moves = _moves_from_point(padded, values, px, py, gx, gy, cand)
+            m_moves = _moves_from_point(padded, values, px, py, gx, gy, cand, corners)
             for m in range(m_moves):
                 x = cand[m, 1]
                 y = cand[m, 2]
@@ -736,7 +742,7 @@ def extract_path(padded, values, sx, sy, gx, gy, out):
                     if _was_visited(visited, int(y), int(x)):
                         continue
                 else:
-                    v = cand[m, 3] + _point_value(padded, values, x, y, gx, gy, ahead)
+                    v = cand[m, 3] + _point_value(padded, values, x, y, gx, gy, ahead, corners)
                 if v < best:
                     best = v
                     qx = x
