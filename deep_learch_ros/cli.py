@@ -145,7 +145,7 @@ def _inner_steps(text: str) -> list:
 def _train_config(args, kind: str):
     from dataclasses import fields, replace
 
-    from .learning.trainer import TrainConfig
+    from .learning.config import TrainConfig
     values = {f.name: getattr(args, f.name) for f in fields(TrainConfig) if hasattr(args, f.name)}
     if 'split_seed' not in values and 'seed' in values:
         values['split_seed'] = values['seed']       # one --seed sets both, unless told
@@ -167,7 +167,7 @@ def add_training_flags(parser) -> None:
     """
     from dataclasses import fields
 
-    from .learning.trainer import TrainConfig
+    from .learning.config import TrainConfig
     parser.add_argument('--paper-settings', action='store_true',
                         help="start from the paper's settings (Conv-Deconv-Linear, "
                              'deconvolutions, margin 1, no augmentation, nothing lethal)')

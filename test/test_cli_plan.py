@@ -3,6 +3,7 @@
 import json
 import math
 import subprocess
+import sys
 
 from deep_learch_ros.install_paths import program
 import numpy as np
@@ -94,3 +95,16 @@ def test_demo_writes_a_picture(tmp_path):
     proc = run_cli('demo', '--out', tmp_path / 'demo', '--size', 32)
     assert proc.returncode == 0, proc.stderr
     assert (tmp_path / 'demo' / 'plan.png').read_bytes()[:4] == b'\x89PNG'
+
+
+def test_the_parser_and_a_plan_leave_torch_unimported(cost_file):
+    """Every subcommand's flags are built, and a plan made, without torch (2 s of start-up)."""
+    script = ('import sys\n'
+              'from deep_learch_ros.cli import main\n'
+              f'status = main(["plan", "--cost", {str(cost_file)!r}, "--start", "0.5,10", '
+              '"--goal", "29,10.5", "--json"])\n'
+              'print(status, "torch" in sys.modules)\n')
+    proc = subprocess.run([sys.executable, '-c', script], capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip().splitlines()[-1] == '0 False'

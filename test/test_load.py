@@ -162,6 +162,7 @@ def test_a_scene_stream_at_50_hz_keeps_memory_within_the_buffers(setup):
     assert graph.spin_until(lambda: status.get('/learner', 'scenes') >= 150, 90), \
         status.by_node
     samples = []
+    maps_before = status.get('/planner', 'maps')
     t0 = time.monotonic()
     while time.monotonic() - t0 < 16:
         graph.spin_until(lambda: False, 1.0)
@@ -172,7 +173,10 @@ def test_a_scene_stream_at_50_hz_keeps_memory_within_the_buffers(setup):
     assert status.get('/planner', 'cached_maps') == 40
     assert status.get('/learner', 'scenes_kept') == 100
     assert status.get('/learner', 'dropped_overflow') == 0     # no demonstrations here
-    assert status.get('/planner', 'maps') >= scenes - 60
+    # A loaded machine can leave the planner behind its 50-deep keep-last queue (once 907
+    # maps to the learner's 998), and the two statuses are sampled up to a second apart:
+    # its flow is checked as the learner's is, not against the learner's count.
+    assert status.get('/planner', 'maps') - maps_before >= 0.5 * 50 * 16
     # Memory: from 4 s in (caps long reached) to the end, each process grows < 15 MB
     # (scenes arriving meanwhile: > 600, 8 KB each on two topics, were they all kept).
     for name in samples[0]:

@@ -41,11 +41,7 @@ import torch
 from torch import nn
 import torch.nn.functional as F
 
-NETWORKS = ('conv_only', 'conv_deconv', 'conv_deconv_linear')
-UPSAMPLING = ('resize', 'deconv')
-PADDINGS = ('auto', 'replicate', 'zeros', 'free')
-#: The dilations of ``conv_only``'s six convolutions when ``dilated``.
-DILATIONS = (1, 2, 4, 8, 2, 1)
+from .config import conv_only_problems, DILATIONS, NETWORKS, PADDINGS, UPSAMPLING
 
 
 class GridSizeError(ValueError):
@@ -121,17 +117,6 @@ class CostNetwork(nn.Module):
         if self.head == 'exp':
             return torch.exp(self.body(x)[:, 0].clamp(-12.0, 12.0))
         return F.softplus(self.body(x)[:, 0]) + self.floor
-
-
-def conv_only_problems(layers: int, dilated: bool) -> list:
-    """Return what is wrong with a ``conv_only`` of ``layers`` layers (empty: nothing)."""
-    problems = []
-    if layers < 2:
-        problems.append('layers must be at least 2')
-    if dilated and layers != len(DILATIONS):
-        problems.append(f'dilated conv_only has {len(DILATIONS)} layers, not {layers}: '
-                        f'set layers to {len(DILATIONS)} with it')
-    return problems
 
 
 class ConvOnly(CostNetwork):
