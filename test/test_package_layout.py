@@ -70,3 +70,23 @@ def test_the_graph_runner_refuses_an_empty_learner_buffer_before_starting_anythi
                           capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2
     assert proc.stderr.strip().splitlines()[-1].endswith('--max-scenes must be at least 1')
+
+
+def test_every_bench_script_imports():
+    """The benchmarks are not in the suite's runs; each must at least import (its names exist)."""
+    bench = ROOT / 'bench'
+    scripts = sorted(p.stem for p in bench.glob('*.py'))
+    assert 'planner' in scripts and 'projection_step' in scripts
+    check = ('import importlib, sys\n'
+             f'sys.path.insert(0, {str(bench)!r})\n'
+             'failed = []\n'
+             f'for name in {scripts!r}:\n'
+             '    try:\n'
+             '        importlib.import_module(name)\n'
+             '    except Exception as exc:\n'
+             '        failed.append(f"{name}: {exc!r}")\n'
+             'print("\\n".join(failed) or "all imported")\n')
+    proc = subprocess.run([sys.executable, '-c', check], capture_output=True, text=True,
+                          timeout=300, cwd=bench)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip().splitlines()[-1] == 'all imported', proc.stdout
