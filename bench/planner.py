@@ -69,8 +69,7 @@ def plain_dijkstra(padded, gx, gy):
         if mask == 0:
             _, node, size = field_dstar._heap_pop(heap_keys, heap_items, size)
         else:
-            while buckets[current & mask] < 0:
-                current += 1
+            current = field_dstar._bucket_next(buckets, current, mask)
             node = field_dstar._bucket_pop(heap_items, links, buckets, current & mask)
             size -= 1
         if closed[node]:

@@ -373,12 +373,9 @@ def _queue_choose(work, size, focus, low, top):
     while n < need:
         n *= 2
     buckets[:n] = -1
-    first = np.inf
-    for e in range(size):
-        first = min(first, heap_keys[e])
     queue[0] = width
     queue[1] = n - 1
-    queue[2] = int(first / width)
+    queue[2] = int(heap_keys[0] / width)        # the heap's root: the least seed key
     queue[3] = size
     for e in range(size):       # the entries are the heap's, in place
         slot = int(heap_keys[e] / width) & (n - 1)
@@ -393,6 +390,14 @@ def _bucket_push(items, links, buckets, used, slot, node):
     links[used] = buckets[slot]
     buckets[slot] = used
     return used + 1
+
+
+@numba.njit(cache=True, nogil=True, inline='always')
+def _bucket_next(buckets, current, mask):
+    """Return the first bucket at or after ``current`` holding an entry (the queue has one)."""
+    while buckets[current & mask] < 0:
+        current += 1
+    return current
 
 
 @numba.njit(cache=True, nogil=True, inline='always')
@@ -453,8 +458,7 @@ def _search_expand(padded, work, size, sx, sy, margin, start_key):
                 return size, start_key
             k_top, node, size = _heap_pop(heap_keys, heap_items, size)
         else:
-            while buckets[current & mask] < 0:
-                current += 1
+            current = _bucket_next(buckets, current, mask)
             if current * width > limit:
                 queue[2] = current
                 queue[3] = used
