@@ -116,9 +116,7 @@ def heading_parts(costs: np.ndarray, dataset, field_radius: int) -> dict:
 
 def trained_costs(checkpoint: str, data: str):
     """Return (learned costs [N, H, W], held-out data set, config) of a checkpoint."""
-    state = load_checkpoint(checkpoint)
-    costs, held_out = held_out_costs(state, load_dataset(data))
-    return costs, held_out, TrainConfig.from_dict(dict(state['config']))
+    return held_out_costs(load_checkpoint(checkpoint), load_dataset(data))
 
 
 def main(argv=None):

@@ -251,7 +251,8 @@ def _training_figures(runs, dataset, out, device):
                key=lambda n: runs[n][0].inner_steps, default='single_step')
     from .learning.costmaps import planning_costs
     from .learning.trainer import held_out_costs
-    costs, val = held_out_costs(load_checkpoint(checkpoint_path(out, best)), dataset, device)
+    costs, val, _ = held_out_costs(load_checkpoint(checkpoint_path(out, best)), dataset,
+                                   device)
     shown = list(range(min(3, val.n_scenes)))
     costs = planning_costs(costs[shown], val.occupancy[shown], runs[best][0].lethal_occupied)
     save_cost_comparison(val.occupancy[shown], val.true_cost[shown], costs,
@@ -264,12 +265,11 @@ def cmd_evaluate(args) -> int:
     from .learning.checkpoint import CheckpointError, load_checkpoint
     from .learning.functional_gradient import margin_maps
     from .learning.metrics import evaluate
-    from .learning.trainer import held_out_costs, TrainConfig
+    from .learning.trainer import held_out_costs
     dataset = _load_dataset(args.data)
     try:
         state = load_checkpoint(args.checkpoint)
-        costs, held_out = held_out_costs(state, dataset, args.device, args.scenes)
-        config = TrainConfig.from_dict(dict(state['config']))
+        costs, held_out, config = held_out_costs(state, dataset, args.device, args.scenes)
     except CheckpointError as exc:
         raise CommandError(str(exc))
     margins = margin_maps(held_out, config.margin_scale, config.margin_sigma)

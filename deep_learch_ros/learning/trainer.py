@@ -467,17 +467,18 @@ def network_for(config: TrainConfig, size: int):
 
 def held_out_costs(state: dict, dataset, device: str = 'cpu', scenes: str = 'validation'):
     """
-    Return (learned costs [N, H, W], the data set they are for) of a checkpoint dict.
+    Return (learned costs [N, H, W], the data set they are for, the run's TrainConfig).
 
-    ``scenes='validation'`` and a data set that is the checkpoint's own (its
-    fingerprint): the held-out scenes of the run's split; otherwise every scene.
-    Raises :class:`CheckpointError` as :func:`network_from_checkpoint` does.
+    ``state``: a checkpoint dict. ``scenes='validation'`` and a data set that is the
+    checkpoint's own (its fingerprint): the held-out scenes of the run's split;
+    otherwise every scene. Raises :class:`CheckpointError` as
+    :func:`network_from_checkpoint` does.
     """
     net, config = network_from_checkpoint(state, dataset.occupancy.shape[1], device)
     if scenes == 'validation' and state['data'] == data_fingerprint(dataset):
         _, val = split_scenes(dataset.n_scenes, config.validation_fraction, config.split_seed)
         dataset = dataset.subset(val)
-    return predict_costs(net, dataset.occupancy), dataset
+    return predict_costs(net, dataset.occupancy), dataset, config
 
 
 def network_from_checkpoint(state: dict, size: int, device: str = 'cpu'):
