@@ -39,8 +39,13 @@ setup: $(VENV)/.installed
 demo: setup
 	$(VENV)/bin/deep-learch-graph --out results/graph
 
+# The tests: most of them on two workers (pytest-xdist, each module on one worker), then
+# the timed and load tests (marked `alone`) by themselves, so that the other worker's
+# load cannot fail them. Both parts run; the target fails if either did.
 test: setup
-	$(PY) -m pytest -q test
+	$(PY) -m pytest -q -n 2 --dist loadfile -m 'not alone' test; first=$$?; \
+	$(PY) -m pytest -q -m alone test; second=$$?; \
+	exit $$(( first || second ))
 
 bench: setup
 	$(PY) bench/planner.py

@@ -10,14 +10,19 @@ from rclpy.executors import MultiThreadedExecutor
 
 # Each test gets a fresh domain id: the ones after the caller's ROS_DOMAIN_ID, within
 # 1..101 (ROS's advice on Linux, where higher ids can clash with ephemeral ports). Two
-# runs started with ids far apart do not meet.
+# runs started with ids far apart do not meet. Under pytest-xdist (`make test` runs its
+# first part on two workers) worker k of n draws from its own block of 101 // n of those
+# ids, so two workers never share a domain, however far apart their counts run.
 _CALLER = int(os.environ.get('ROS_DOMAIN_ID') or 0)
 _DOMAINS = itertools.count(1)
+_WORKERS = int(os.environ.get('PYTEST_XDIST_WORKER_COUNT') or 1)
+_WORKER = int(os.environ.get('PYTEST_XDIST_WORKER', 'gw0').lstrip('gw') or 0)
+_BLOCK = 101 // _WORKERS
 
 
 def next_domain_id() -> int:
-    """Return the next domain id after the caller's, wrapping within 1..101."""
-    return 1 + (_CALLER + next(_DOMAINS) - 1) % 101
+    """Return the next domain id of this worker's block after the caller's, within 1..101."""
+    return 1 + (_CALLER + _WORKER * _BLOCK + (next(_DOMAINS) - 1) % _BLOCK) % 101
 
 
 class RosGraph:

@@ -22,6 +22,9 @@ from launch_checks import fresh_domain, launch_file, Probe, quick_params_file  #
 import launch_testing.actions  # noqa: E402
 import launch_testing.asserts  # noqa: E402
 
+# Timed or loaded: run by itself, after make test's parallel part (setup.cfg's markers).
+pytestmark = pytest.mark.alone
+
 NAMESPACE = 'robot1'
 DOMAIN = fresh_domain()
 PARAMS = quick_params_file()      # the shipped file, a learner that starts sooner

@@ -22,6 +22,9 @@ from launch_checks import fresh_domain, launch_file, Probe, quick_params_file  #
 import launch_testing.actions  # noqa: E402
 import launch_testing.asserts  # noqa: E402
 
+# Timed or loaded: run by itself, after make test's parallel part (setup.cfg's markers).
+pytestmark = pytest.mark.alone
+
 ROBOTS = ('robot1', 'robot2')
 DATASETS = {'robot1': 'fully_observable', 'robot2': 'moving_object'}
 DOMAIN = fresh_domain()

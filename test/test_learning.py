@@ -653,6 +653,7 @@ TIMING_COLUMNS = ('wall_seconds', 'plan_seconds', 'target_seconds', 'projection_
                   'eval_seconds')
 
 
+@pytest.mark.alone      # two training processes on the two cores, timed: by itself
 def test_runs_trained_in_parallel_processes_match_runs_one_after_the_other(tmp_path):
     """jobs=2: the same histories (each a process of one thread), resumed alike, errors raised."""
     from deep_learch_ros.learning.experiment import run_experiment

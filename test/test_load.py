@@ -23,6 +23,9 @@ from rclpy.serialization import deserialize_message, serialize_message
 from rclpy.time import Time
 from ros_helpers import ros_env, RosGraph
 
+# Timed or loaded: run by itself, after make test's parallel part (setup.cfg's markers).
+pytestmark = pytest.mark.alone
+
 
 @pytest.fixture
 def setup(tmp_path):

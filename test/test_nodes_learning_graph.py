@@ -439,6 +439,7 @@ def _learner_mid_iteration(tmp_path):
             graph.close()
 
 
+@pytest.mark.alone      # timed: by itself, after the parallel part
 def test_learner_stops_within_two_seconds_in_the_middle_of_an_iteration(tmp_path):
     # Iterations of several seconds (launch escalates to SIGTERM 5 s after SIGINT): the
     # learner abandons the one in progress, exits 0 with its training process gone, and
@@ -457,6 +458,7 @@ def test_learner_stops_within_two_seconds_in_the_middle_of_an_iteration(tmp_path
     assert b'training process died' not in (tmp_path / 'learner.log').read_bytes()
 
 
+@pytest.mark.alone      # timed: by itself, after the parallel part
 def test_the_training_process_ends_with_a_learner_killed_mid_iteration(tmp_path):
     # SIGKILL to the learner alone (not its group): its training process, in the middle
     # of an iteration, must not train on as an orphan.

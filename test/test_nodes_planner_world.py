@@ -279,6 +279,7 @@ run_node(lambda: Node('hangs'), before_destroy=lambda node: time.sleep(30))
 """
 
 
+@pytest.mark.alone      # timed: by itself, after the parallel part
 def test_a_teardown_that_hangs_is_cut_short_within_two_seconds():
     # Once in 20 Ctrl-Cs under ros2 launch a node's teardown hung in the middle layer
     # until launch's SIGKILL; the process ends within TEARDOWN_S of the signal instead.
