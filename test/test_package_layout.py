@@ -70,6 +70,11 @@ def test_the_graph_runner_refuses_an_empty_learner_buffer_before_starting_anythi
                           capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2
     assert proc.stderr.strip().splitlines()[-1].endswith('--max-scenes must be at least 1')
+    proc = subprocess.run([program('deep-learch-graph'), '--min-scenes', '200'],
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2
+    assert proc.stderr.strip().splitlines()[-1].endswith(
+        '--min-scenes must be from 0 to --max-scenes')
 
 
 def test_every_bench_script_imports():

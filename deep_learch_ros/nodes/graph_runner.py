@@ -6,8 +6,8 @@ There is no ``ros2 launch`` on PyPI, so this starts the same processes as
 world_publisher, the expert (the planner as node ``expert`` on ``true_cost``, serving
 ``expert/get_plan``), the
 demonstrator, the learner and the users' planner (on ``learned_costmap``). It watches
-``/diagnostics`` until the learner has done ``--iterations`` iterations, then asks the
-world for one more scene (held out: the learner has not trained on it), waits for its
+``/diagnostics`` until the learner has done ``--iterations`` iterations, the last of
+them on at least ``--min-scenes`` scenes, then asks the world for one more scene (held out: the learner has not trained on it), waits for its
 learned cost map and a demonstration of it, asks the users' planner for the same
 start and goal, writes a PNG (occupancy, true cost, learned cost, the demonstration and
 the plan) and prints the metrics. Every process gets Ctrl-C at the end.
@@ -40,6 +40,10 @@ EXPERT = ['-r', '__node:=expert', '-r', 'get_plan:=expert/get_plan', '-r', 'plan
 #: The learner's buffer in the demo: the newest scenes, at most this many (a bounded
 #: iteration: 6 iterations idle see 9 to 40 scenes; beside training runs, 230).
 DEMO_MAX_SCENES = 120
+#: ... and the scenes its last iteration trains on, at least (they arrive at 2 a second).
+#: Six iterations alone saw 38 to 48 scenes in four runs here, and the held-out ratio
+#: followed: 1.052 and 1.062 on 39 and 38, 1.012 and 1.002 on 48.
+DEMO_MIN_SCENES = 50
 NODES = [('world_publisher', 'world_publisher', []), ('expert', 'planner', EXPERT),
          ('demonstrator', 'demonstrator', ['-p', 'min_subscribers:=2']),
          ('learner', 'learner', []), ('planner', 'planner', [])]
@@ -88,6 +92,24 @@ def spin_until(node, predicate, timeout):
     while time.monotonic() < deadline and not predicate():
         rclpy.spin_once(node, timeout_sec=0.1)
     return predicate()
+
+
+def wait_for_training(watcher, iterations: int, min_scenes: int, deadline: float) -> bool:
+    """
+    Spin until the learner has done ``iterations``, the last on ``min_scenes`` scenes or more.
+
+    An iteration trains on the scenes its start found in the buffer; the one under way
+    when the count reaches ``min_scenes`` may have begun before it, so the iteration
+    that counts is the second to finish after that. Returns whether it happened by
+    ``deadline`` (a monotonic time).
+    """
+    def status(key):
+        return int(watcher.diagnostics.get(key, 0))
+    if not spin_until(watcher, lambda: status('scenes') >= min_scenes,
+                      deadline - time.monotonic()):
+        return False
+    last = max(iterations, status('iteration') + 2 if min_scenes else 0)
+    return spin_until(watcher, lambda: status('iteration') >= last, deadline - time.monotonic())
 
 
 def node_scoped(name: str, args) -> list:
@@ -192,6 +214,9 @@ def main(argv=None):
     parser.add_argument('--iterations', type=int, default=6)
     parser.add_argument('--timeout', type=float, default=240.0,
                         help='seconds to wait for the iterations')
+    parser.add_argument('--min-scenes', type=int, default=DEMO_MIN_SCENES,
+                        help='scenes the last iteration trains on, at least: the runner '
+                             'waits for them, then for an iteration begun after them')
     parser.add_argument('--max-scenes', type=int, default=DEMO_MAX_SCENES,
                         help="the learner's max_scenes: scenes arrive at the world's rate "
                              'and each iteration trains on all those kept, so on a busy '
@@ -199,6 +224,8 @@ def main(argv=None):
     args = parser.parse_args(argv)
     if args.max_scenes < 1:
         parser.error('--max-scenes must be at least 1')
+    if not 0 <= args.min_scenes <= args.max_scenes:
+        parser.error('--min-scenes must be from 0 to --max-scenes')
     config = args.config or default_config()
     os.makedirs(args.out, exist_ok=True)
     env = dict(os.environ)
@@ -212,8 +239,8 @@ def main(argv=None):
     code = 0
     try:
         t0 = time.monotonic()
-        done = spin_until(watcher, lambda: int(watcher.diagnostics.get('iteration', 0))
-                          >= args.iterations, args.timeout)
+        done = wait_for_training(watcher, args.iterations, args.min_scenes,
+                                 t0 + args.timeout)
         print(f'learner: {watcher.diagnostics.get("iteration", 0):.0f} iterations in '
               f'{time.monotonic() - t0:.0f} s' + ('' if done else ' (timed out)'))
         print('val_loss by iteration: ' + ', '.join(
