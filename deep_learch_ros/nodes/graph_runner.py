@@ -7,10 +7,11 @@ world_publisher, the expert (the planner as node ``expert`` on ``true_cost``, se
 ``expert/get_plan``), the
 demonstrator, the learner and the users' planner (on ``learned_costmap``). It watches
 ``/diagnostics`` until the learner has done ``--iterations`` iterations, the last of
-them on at least ``--min-scenes`` scenes, then asks the world for one more scene (held out: the learner has not trained on it), waits for its
-learned cost map and a demonstration of it, asks the users' planner for the same
-start and goal, writes a PNG (occupancy, true cost, learned cost, the demonstration and
-the plan) and prints the metrics. Every process gets Ctrl-C at the end.
+them on at least ``--min-scenes`` scenes, then asks the world for one more scene (held
+out: the learner has not trained on it), waits for its learned cost map and a
+demonstration of it, asks the users' planner for the same start and goal, writes a
+PNG (occupancy, true cost, learned cost, the demonstration and the plan) and prints the
+metrics. Every process gets Ctrl-C at the end.
 """
 
 import argparse
