@@ -16,7 +16,7 @@ from rclpy.executors import MultiThreadedExecutor
 _CALLER = int(os.environ.get('ROS_DOMAIN_ID') or 0)
 _DOMAINS = itertools.count(1)
 _WORKERS = int(os.environ.get('PYTEST_XDIST_WORKER_COUNT') or 1)
-_WORKER = int(os.environ.get('PYTEST_XDIST_WORKER', 'gw0').lstrip('gw') or 0)
+_WORKER = int(os.environ.get('PYTEST_XDIST_WORKER', 'gw0').removeprefix('gw'))
 _BLOCK = 101 // _WORKERS
 
 

@@ -39,7 +39,7 @@ from ..install_paths import program, share_file
 #: (log name, program, arguments), as in launch/deep_learch.launch.py.
 EXPERT = ['-r', '__node:=expert', '-r', 'get_plan:=expert/get_plan', '-r', 'plan:=expert/plan']
 #: The learner's buffer in the demo: the newest scenes, at most this many (a bounded
-#: iteration: 6 iterations idle see 9 to 40 scenes; beside training runs, 230).
+#: iteration: scenes keep arriving, and beside training runs 6 iterations once saw 230).
 DEMO_MAX_SCENES = 120
 #: ... and the scenes its last iteration trains on, at least (they arrive at 2 a second).
 #: Six iterations alone saw 38 to 48 scenes in four runs here, and the held-out ratio
@@ -104,13 +104,13 @@ def wait_for_training(watcher, iterations: int, min_scenes: int, deadline: float
     that counts is the second to finish after that. Returns whether it happened by
     ``deadline`` (a monotonic time).
     """
-    def status(key):
+    def count(key):
         return int(watcher.diagnostics.get(key, 0))
-    if not spin_until(watcher, lambda: status('scenes') >= min_scenes,
+    if not spin_until(watcher, lambda: count('scenes') >= min_scenes,
                       deadline - time.monotonic()):
         return False
-    last = max(iterations, status('iteration') + 2 if min_scenes else 0)
-    return spin_until(watcher, lambda: status('iteration') >= last, deadline - time.monotonic())
+    last = max(iterations, count('iteration') + 2) if min_scenes else iterations
+    return spin_until(watcher, lambda: count('iteration') >= last, deadline - time.monotonic())
 
 
 def node_scoped(name: str, args) -> list:
