@@ -132,7 +132,6 @@ class Demonstrator(Node):
         self._scenes[key] = record
         while len(self._scenes) > 64:
             self._scenes.popitem(last=False)
-        self.counts['scenes'] += 1
         pairs = draw_pairs(self.rng, free, self.get_parameter('demos_per_scene').value,
                            record['min_distance'])
         for start, goal in pairs:
@@ -149,6 +148,10 @@ class Demonstrator(Node):
             self.get_logger().warning(
                 f'{dropped} requests dropped: {limit} wait already (is anybody listening on '
                 f'{self._pub.topic_name}?)', throttle_duration_sec=10.0)
+        # Counted last: whoever reads the counts from another thread (a test's
+        # predicate beside a multi-threaded executor) sees a scene only once its
+        # requests are queued and the bound applied.
+        self.counts['scenes'] += 1
 
     # ----------------------------------------------------------- requests
     def _pump(self):
