@@ -26,12 +26,14 @@ from nav_msgs.msg import OccupancyGrid, Path
 from nav_msgs.srv import GetPlan
 import numpy as np
 import rclpy
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from std_srvs.srv import Trigger
 
 from .conversions import grid_values, make_pose, path_points, stamp_key, values_to_cost
 from .diagnostics import learner_status
 from .qos import DEMONSTRATIONS, LATCHED
+from .spin import spin_until
 from ..install_paths import program, share_file
 
 # The demonstrator waits for two subscribers on demonstrations: the learner and the
@@ -87,14 +89,6 @@ class Watcher(Node):
             self.val_loss[int(self.diagnostics['iteration'])] = self.diagnostics['val_loss']
 
 
-def spin_until(node, predicate, timeout):
-    """Spin ``node`` until ``predicate()`` or ``timeout`` seconds; return the predicate."""
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline and not predicate():
-        rclpy.spin_once(node, timeout_sec=0.1)
-    return predicate()
-
-
 def wait_for_training(watcher, iterations: int, min_scenes: int, deadline: float) -> bool:
     """
     Spin until the learner has done ``iterations``, the last on ``min_scenes`` scenes or more.
@@ -106,11 +100,12 @@ def wait_for_training(watcher, iterations: int, min_scenes: int, deadline: float
     """
     def count(key):
         return int(watcher.diagnostics.get(key, 0))
-    if not spin_until(watcher, lambda: count('scenes') >= min_scenes,
+    if not spin_until(watcher.executor, lambda: count('scenes') >= min_scenes,
                       deadline - time.monotonic()):
         return False
     last = max(iterations, count('iteration') + 2) if min_scenes else iterations
-    return spin_until(watcher, lambda: count('iteration') >= last, deadline - time.monotonic())
+    return spin_until(watcher.executor, lambda: count('iteration') >= last,
+                      deadline - time.monotonic())
 
 
 def node_scoped(name: str, args) -> list:
@@ -159,14 +154,14 @@ def report(watcher, out_dir, timeout):
     known = set(watcher.grids['occupancy'])
     assert watcher.next_scene.wait_for_service(timeout_sec=timeout), 'no /world_publisher/next'
     future = watcher.next_scene.call_async(Trigger.Request())
-    spin_until(watcher, future.done, timeout)
+    spin_until(watcher.executor, future.done, timeout)
     fresh = lambda: [k for k in watcher.grids['occupancy'] if k not in known]  # noqa: E731
-    assert spin_until(watcher, lambda: fresh() and fresh()[0] in watcher.grids[
+    assert spin_until(watcher.executor, lambda: fresh() and fresh()[0] in watcher.grids[
         'learned_costmap'] and watcher.demos.get(fresh()[0]) and fresh()[0] in watcher.grids[
         'true_cost'], timeout), 'the held-out scene never got a learned cost and a demo'
     key = fresh()[0]
     # The scene's demonstrations arrive one by one: take those there within a few seconds.
-    spin_until(watcher, lambda: len(watcher.demos[key]) >= 10, 5.0)
+    spin_until(watcher.executor, lambda: len(watcher.demos[key]) >= 10, 5.0)
     occupancy = watcher.grids['occupancy'][key]
     info = occupancy.info
     to_grid = (lambda p: (p - (info.origin.position.x, info.origin.position.y))
@@ -181,7 +176,7 @@ def report(watcher, out_dir, timeout):
         req.start = make_pose(*points[0], occupancy.header.frame_id, info.map_load_time)
         req.goal = make_pose(*points[-1], occupancy.header.frame_id, info.map_load_time)
         future = watcher.get_plan.call_async(req)
-        assert spin_until(watcher, future.done, timeout), 'the planner did not answer'
+        assert spin_until(watcher.executor, future.done, timeout), 'the planner did not answer'
         plan_points = path_points(future.result().plan)
         plans.append(plan_points)
         plan_cost = path_cost(true_cost, to_grid(plan_points)) if len(plan_points) > 1 \
@@ -237,6 +232,9 @@ def main(argv=None):
                         {'learner': ['-p', f'max_scenes:={args.max_scenes}']})
     rclpy.init()
     watcher = Watcher()
+    # The helpers spin the watcher through its executor (Node.executor).
+    executor = SingleThreadedExecutor()
+    executor.add_node(watcher)
     code = 0
     try:
         t0 = time.monotonic()
@@ -259,6 +257,7 @@ def main(argv=None):
         code = 130
     finally:
         codes = stop_graph(procs)
+        executor.shutdown()
         watcher.destroy_node()
         rclpy.shutdown()
     print(f'node exit codes: {codes}; logs in {args.out}')
