@@ -539,6 +539,34 @@ def test_demonstrator_queue_is_bounded_while_nobody_listens(graph):
     assert demonstrator.counts['requested'] == 0
 
 
+def test_demonstrator_counts_a_scene_once_its_requests_are_queued(graph, monkeypatch):
+    """A reader on another thread never sees a scene counted before its pairs are queued."""
+    import deep_learch_ros.nodes.demonstrator as demonstrator_module
+    real_draw = demonstrator_module.draw_pairs
+
+    def slow_draw(*args, **kwargs):
+        time.sleep(0.3)        # widen the window a reader could fall into
+        return real_draw(*args, **kwargs)
+    monkeypatch.setattr(demonstrator_module, 'draw_pairs', slow_draw)
+    _world(graph)
+    demonstrator = graph.add(Demonstrator(context=graph.context, parameter_overrides=[
+        Parameter('demos_per_scene', value=20), Parameter('max_queued', value=30)]))
+    probe = graph.add(Node('probe', context=graph.context))
+    trigger = probe.create_client(Trigger, '/world_publisher/next')
+    seen = []
+
+    def record():
+        # Every scene counted has its 20 pairs accounted for: queued, dropped or given up.
+        counts = dict(demonstrator.counts)
+        seen.append((counts['scenes'], len(demonstrator._queue) + counts['queue_dropped']
+                     + counts['given_up']))
+        return counts['scenes'] == 3
+    for _ in range(3):
+        graph.call(trigger, Trigger.Request())
+    assert graph.spin_until(record, 20)
+    assert seen and all(accounted >= 20 * scenes for scenes, accounted in seen), seen
+
+
 def test_whole_graph_learns_validation_loss_falls_over_iterations(tmp_path):
     """
     The five node processes of ``deep-learch-graph`` with the shipped config, scripted.
