@@ -96,8 +96,9 @@ def add_run_arguments(parser, scenes: int, iterations: int) -> None:
     parser.add_argument('--scenes', type=int, default=scenes)
     parser.add_argument('--iterations', type=int, default=iterations)
     parser.add_argument('--seed', type=int, default=0)
-    parser.add_argument('--set', nargs='*', default=[], metavar='KEY=VALUE',
-                        help='TrainConfig overrides, e.g. inner_steps=500 model=conv_only')
+    parser.add_argument('--set', nargs='*', action='extend', default=[], metavar='KEY=VALUE',
+                        help='TrainConfig overrides, e.g. inner_steps=500 model=conv_only '
+                             '(the flag may be repeated)')
     parser.add_argument('--compile', action='store_true',
                         help="torch.compile the projection's steps")
 
@@ -159,8 +160,9 @@ def main(argv=None):
     parser.add_argument('--scenes', type=int, default=800)
     parser.add_argument('--iterations', type=int, default=30)
     parser.add_argument('--seeds', default='0,1,2')
-    parser.add_argument('--set', nargs='*', default=[], metavar='KEY=VALUE',
-                        help='TrainConfig overrides, e.g. inner_steps=500 model=conv_only')
+    parser.add_argument('--set', nargs='*', action='extend', default=[], metavar='KEY=VALUE',
+                        help='TrainConfig overrides, e.g. inner_steps=500 model=conv_only '
+                             '(the flag may be repeated)')
     parser.add_argument('--out', default=default_out('learning_quality'))
     parser.add_argument('--other-shapes', type=int, default=40, metavar='N',
                         help='maps of each other shape (corridors, maze, clutter) the fully '
