@@ -12,7 +12,8 @@ scale-free form, the true-cost ratio, success and rank correlation, so a differe
 between runs can be read against the spread of each; then each run at the single-step
 baseline's whole wall-clock (its last iteration ended by then, per seed): the equal
 wall-clock comparison (equal planner calls is equal iterations: every run plans as much
-an iteration).
+an iteration); then each pair of runs iteration by iteration (``--y``): at how many
+iterations one's mean is at or below the other's, below or above it in every seed.
 """
 
 import argparse
@@ -77,6 +78,29 @@ def print_summary(runs: dict) -> None:
               + ' | '.join(_spread([r[k] for r in reached]) for k in SUMMARY) + ' |')
 
 
+def print_pairs(runs: dict, y_key: str) -> None:
+    """
+    Print, for each pair of runs with the same seeds, how their ``y_key`` compares.
+
+    Over iterations 1 to the last: at how many the first run's mean over seeds is at
+    or below the second's, and at how many it is below (above) in every seed.
+    """
+    names = list(runs)
+    print(f'\n{y_key}, iteration by iteration (first run against second):')
+    print('| runs | mean at or below | below in every seed | above in every seed |')
+    print('|---|---|---|---|')
+    for i, a in enumerate(names):
+        for b in names[i + 1:]:
+            if len(runs[a]) != len(runs[b]):
+                continue
+            pairs = [([rows[t][y_key] for rows in runs[a]], [rows[t][y_key] for rows in runs[b]])
+                     for t in range(1, len(runs[a][0]))]
+            at_or_below = sum(statistics.mean(x) <= statistics.mean(y) for x, y in pairs)
+            below = sum(all(p < q for p, q in zip(x, y)) for x, y in pairs)
+            above = sum(all(p > q for p, q in zip(x, y)) for x, y in pairs)
+            print(f'| {a} against {b} | {at_or_below} of {len(pairs)} | {below} | {above} |')
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('folder')
@@ -89,6 +113,7 @@ def main(argv=None):
     if not runs:
         raise SystemExit(f'no finished run in seed*/metrics.csv under {args.folder}')
     print_summary(runs)
+    print_pairs(runs, args.y)
     curves = {run: [([r[args.x] for r in rows], [r[args.y] for r in rows]) for rows in seeds]
               for run, seeds in runs.items()}
     png = args.png or os.path.join(args.folder, f'bands_{args.y}.png')
