@@ -23,7 +23,8 @@ import launch_testing.actions  # noqa: E402
 import launch_testing.asserts  # noqa: E402
 
 # Timed or loaded: run by itself, after make test's parallel part (setup.cfg's markers).
-pytestmark = pytest.mark.alone
+# launch_testing collects the module as one item carrying the marks of its entry point
+# (generate_test_description), not the module's pytestmark: the mark goes there.
 
 NAMESPACE = 'robot1'
 DOMAIN = fresh_domain()
@@ -34,6 +35,7 @@ os.environ['AMENT_PREFIX_PATH'] = os.pathsep.join(
     p for p in (os.environ.get('AMENT_PREFIX_PATH'), sys.prefix) if p)
 
 
+@pytest.mark.alone
 @pytest.mark.launch_test
 def generate_test_description():
     """Launch the graph in /robot1 with the shipped parameter file."""
