@@ -90,15 +90,20 @@ def quality_trainer(kind: str, n_scenes: int, seed: int, config: TrainConfig,
                          compile_projection=compile_projection)
 
 
+def add_set_argument(parser) -> None:
+    """Add --set KEY=VALUE ... (TrainConfig overrides; the flag may be repeated)."""
+    parser.add_argument('--set', nargs='*', action='extend', default=[], metavar='KEY=VALUE',
+                        help='TrainConfig overrides, e.g. inner_steps=500 model=conv_only '
+                             '(the flag may be repeated)')
+
+
 def add_run_arguments(parser, scenes: int, iterations: int) -> None:
     """Add one run's arguments: --kind, --scenes, --iterations, --seed, --set."""
     parser.add_argument('--kind', default='fully_observable')
     parser.add_argument('--scenes', type=int, default=scenes)
     parser.add_argument('--iterations', type=int, default=iterations)
     parser.add_argument('--seed', type=int, default=0)
-    parser.add_argument('--set', nargs='*', action='extend', default=[], metavar='KEY=VALUE',
-                        help='TrainConfig overrides, e.g. inner_steps=500 model=conv_only '
-                             '(the flag may be repeated)')
+    add_set_argument(parser)
     parser.add_argument('--compile', action='store_true',
                         help="torch.compile the projection's steps")
 
@@ -160,9 +165,7 @@ def main(argv=None):
     parser.add_argument('--scenes', type=int, default=800)
     parser.add_argument('--iterations', type=int, default=30)
     parser.add_argument('--seeds', default='0,1,2')
-    parser.add_argument('--set', nargs='*', action='extend', default=[], metavar='KEY=VALUE',
-                        help='TrainConfig overrides, e.g. inner_steps=500 model=conv_only '
-                             '(the flag may be repeated)')
+    add_set_argument(parser)
     parser.add_argument('--out', default=default_out('learning_quality'))
     parser.add_argument('--other-shapes', type=int, default=40, metavar='N',
                         help='maps of each other shape (corridors, maze, clutter) the fully '
