@@ -4,25 +4,14 @@
 # until launch exits, its exit status, and how each of the 5 processes ended.
 #
 # Usage: bench/launch_ctrlc.sh WORKSPACE [VENV]     (env: N=20, WAIT=25, ROS_DOMAIN_ID)
-# WORKSPACE holds this package built by colcon (install/setup.bash); VENV has the ROS 2
-# tooling (default .venv, where `make setup` installs ../shared/ros2-toolchain;
-# ROS2_TOOLCHAIN names another copy of it).
+# WORKSPACE holds this package built by colcon (install/setup.bash); VENV: see
+# bench/launch_env.sh.
 set -u
-ws=$(cd "$1" && pwd)
-venv=$(cd "${2:-$(dirname "$0")/../.venv}" && pwd)
-export ROS_DOMAIN_ID=${ROS_DOMAIN_ID:-89} ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
-set +u
-# shellcheck disable=SC1091
-source "${ROS2_TOOLCHAIN:-$(dirname "$0")/../../shared/ros2-toolchain}/env.sh" "$venv" \
-  2>/dev/null || source "$venv/bin/activate"
-# shellcheck disable=SC1091
-source "$ws/install/setup.bash"
-set -u -m
+# shellcheck source=bench/launch_env.sh
+source "$(dirname "$0")/launch_env.sh"
 for i in $(seq 1 "${N:-20}"); do
   log="$ws/ctrlc_run$i.log"
-  # A script's background job has SIGINT ignored, and Python keeps it so: reset it.
-  python3 -c "import os, signal, sys; signal.signal(signal.SIGINT, signal.SIG_DFL); os.execvp(sys.argv[1], sys.argv[1:])" \
-    ros2 launch deep_learch_ros deep_learch.launch.py > "$log" 2>&1 &
+  launch_graph "$log"
   pid=$!
   sleep "${WAIT:-25}"
   t0=$(date +%s.%N); kill -INT "$pid"; wait "$pid"; rc=$?; t1=$(date +%s.%N)
