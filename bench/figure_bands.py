@@ -47,10 +47,10 @@ def read_rows(folder: str, iterations: int) -> dict:
     return runs
 
 
-def read_runs(folder: str, x_key: str, y_key: str, iterations: int = 30) -> dict:
-    """Return {run: [(xs, ys) per seed]} from the seed folders' metrics.csv files."""
+def curves_of(runs: dict, x_key: str, y_key: str) -> dict:
+    """Return {run: [(xs, ys) per seed]} for :func:`read_rows`'s runs."""
     return {run: [([r[x_key] for r in rows], [r[y_key] for r in rows]) for rows in seeds]
-            for run, seeds in read_rows(folder, iterations).items()}
+            for run, seeds in runs.items()}
 
 
 def _spread(values) -> str:
@@ -114,10 +114,8 @@ def main(argv=None):
         raise SystemExit(f'no finished run in seed*/metrics.csv under {args.folder}')
     print_summary(runs)
     print_pairs(runs, args.y)
-    curves = {run: [([r[args.x] for r in rows], [r[args.y] for r in rows]) for rows in seeds]
-              for run, seeds in runs.items()}
     png = args.png or os.path.join(args.folder, f'bands_{args.y}.png')
-    save_curve_bands(curves, png, y_label=args.y)
+    save_curve_bands(curves_of(runs, args.x, args.y), png, y_label=args.y)
     print(f'wrote {png}')
 
 
