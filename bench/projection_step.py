@@ -3,7 +3,8 @@ The projection's Adam step against a bare PyTorch training step of the same netw
 
 Usage: python bench/projection_step.py [--steps 200] [--repeats 5] [--width 16]
                                        [--threads 1] [--size 32] [--networks NAME,...]
-                                       [--layers 4] [--precision float32]
+                                       [--layers 4] [--heading-reach 0]
+                                       [--precision float32]
                                        [--no-compile]
                                        [--out bench/results/projection_step.json]
 
@@ -15,9 +16,12 @@ median seconds a step over ``--repeats`` runs of ``--steps`` steps, in one proce
 one after the other, and their ratio; then the same two with the loss compiled
 (``torch.compile``, the trainer's ``compile=True``), its compile time apart.
 ``--precision bfloat16`` runs both steps' passes under the trainer's bfloat16 autocast.
+``--heading-reach 32`` gives ``conv_only`` the moving-object set's heading branch, on
+moving-object scenes, its L1 term in both steps' loss.
 """
 
 import argparse
+import functools
 import os
 import statistics
 import sys
@@ -77,6 +81,8 @@ def main(argv=None):
     parser.add_argument('--networks', default=','.join(NETWORKS))
     parser.add_argument('--layers', type=int, default=TrainConfig().layers,
                         help="conv_only's layers")
+    parser.add_argument('--heading-reach', type=int, default=0,
+                        help="conv_only's heading branch (0: none)")
     parser.add_argument('--precision', choices=PRECISIONS, default=TrainConfig().precision,
                         help="the projection's passes")
     parser.add_argument('--no-compile', dest='compile', action='store_false',
@@ -84,22 +90,26 @@ def main(argv=None):
     parser.add_argument('--out', default=default_out('projection_step'))
     args = parser.parse_args(argv)
     torch.set_num_threads(args.threads)
-    data = generate_dataset('fully_observable', 80, 0, params_with(args.size),
-                            DemoParams(per_scene=10))
+    kind = 'moving_object' if args.heading_reach else 'fully_observable'
+    data = generate_dataset(kind, 80, 0, params_with(args.size), DemoParams(per_scene=10))
     rows = []
     for name in args.networks.split(','):
-        trainer = LearchTrainer(data, TrainConfig(model=name, width=args.width,
-                                                  inner_steps=args.steps, layers=args.layers,
-                                                  precision=args.precision))
+        config = TrainConfig(model=name, width=args.width, inner_steps=args.steps,
+                             layers=args.layers, heading_reach=args.heading_reach,
+                             precision=args.precision)
+        trainer = LearchTrainer(data, config)
+        bare_loss = functools.partial(masked_regression_loss,
+                                      sparsity=config.heading_sparsity)
         costs, plans = trainer.loss_augmented_plans()
         rng = np.random.default_rng(0)
         targets = np.log(costs.clip(0.05, 1e3)) + rng.normal(0, 0.1, costs.shape)
         mask = np.isfinite(targets) & (rng.random(costs.shape) < 0.3)
         targets = np.where(mask, targets, 0.0)
         bare, projection = timed_pair(trainer, targets, mask, args.steps, args.repeats,
-                                      masked_regression_loss)
+                                      bare_loss)
         row = {'network': name, 'width': args.width, 'threads': args.threads, 'size': args.size,
-               'layers': args.layers, 'precision': args.precision,
+               'layers': args.layers, 'heading_reach': args.heading_reach,
+               'precision': args.precision,
                'bare_step_ms': bare * 1e3, 'projection_step_ms': projection * 1e3}
         row['ratio'] = row['projection_step_ms'] / row['bare_step_ms']
         line = (f'{name:>20}: bare {row["bare_step_ms"]:.2f} ms, projection '
@@ -108,10 +118,11 @@ def main(argv=None):
             compiled = torch.compile(masked_regression_loss, dynamic=False)
             trainer.regression_loss = compiled      # what compile_projection=True sets
             start = time.perf_counter()     # the first call compiles forward and backward
-            bare_step_seconds(trainer, targets, mask, 2, compiled)
+            compiled_bare = functools.partial(compiled, sparsity=config.heading_sparsity)
+            bare_step_seconds(trainer, targets, mask, 2, compiled_bare)
             row['compile_seconds'] = time.perf_counter() - start
             bare, projection = timed_pair(trainer, targets, mask, args.steps, args.repeats,
-                                          compiled)
+                                          compiled_bare)
             row.update(compiled_bare_step_ms=bare * 1e3, compiled_projection_step_ms=projection
                        * 1e3, compiled_ratio=projection / bare,
                        speedup=row['projection_step_ms'] / (projection * 1e3))

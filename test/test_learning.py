@@ -15,8 +15,8 @@ from deep_learch_ros.learning.costmaps import reference_costs
 from deep_learch_ros.learning.functional_gradient import (margin_map, margin_maps,
                                                           occupied_targets, regression_targets)
 from deep_learch_ros.learning.metrics import evaluate, path_distances, rank_correlation
-from deep_learch_ros.learning.networks import (build_network, GridSizeError, NETWORKS,
-                                               replicate_pad)
+from deep_learch_ros.learning.networks import (build_network, cone_masks, correlate_fft,
+                                               GridSizeError, NETWORKS, replicate_pad)
 from deep_learch_ros.learning.trainer import (add_penalty_gradients, bfloat16_is_emulated,
                                               LearchTrainer, network_from_checkpoint,
                                               resolve_device, TrainConfig)
@@ -26,6 +26,7 @@ from deep_learch_ros.worlds.occupancy import OCCUPIED
 import numpy as np
 import pytest
 import torch
+import torch.nn.functional as F
 
 BIN = program('deep-learch')
 
@@ -372,16 +373,18 @@ def test_a_checkpoint_from_before_a_later_setting_resumes_as_it_was_trained():
     """
     A checkpoint without a later setting: as the code was, zero padding and deconvolutions too.
 
-    Without occupied_above, layers, precision, padding or upsample: 0, 6 layers,
-    float32, PyTorch's zero padding and the paper's transposed convolutions.
+    Without occupied_above, layers, precision, padding, upsample, heading_reach or
+    heading_sparsity: 0, 6 layers, float32, PyTorch's zero padding, the paper's
+    transposed convolutions, no heading branch and no pull on it.
     """
     data = small_dataset()
     old = TrainConfig(width=8, inner_steps=2, seed=4, occupied_above=0.0, layers=6,
-                      padding='zeros', upsample='deconv')
+                      padding='zeros', upsample='deconv', heading_sparsity=0.0)
     trainer = LearchTrainer(data, old)
     trainer.run(1)
     state = trainer.state()
-    for name in ('occupied_above', 'layers', 'precision', 'padding', 'upsample'):
+    for name in ('occupied_above', 'layers', 'precision', 'padding', 'upsample',
+                 'heading_reach', 'heading_sparsity'):
         del state['config'][name]
     assert TrainConfig.from_dict(state['config']) == old
     resumed = LearchTrainer(data, old)
@@ -393,6 +396,8 @@ def test_a_checkpoint_from_before_a_later_setting_resumes_as_it_was_trained():
         LearchTrainer(data, replace(old, occupied_above=2.0)).load_state(state)
     with pytest.raises(CheckpointError, match='layers'):
         LearchTrainer(data, replace(old, layers=5)).load_state(state)
+    with pytest.raises(CheckpointError, match='heading_reach'):
+        LearchTrainer(data, replace(old, heading_reach=32)).load_state(state)
     with pytest.raises(CheckpointError, match='precision'):
         LearchTrainer(data, replace(old, precision='bfloat16')).load_state(state)
 
@@ -424,6 +429,95 @@ def test_conv_only_sees_exactly_layers_cells_each_way(layers):
     rows, cols = np.nonzero(changed)
     assert (rows.min(), rows.max(), cols.min(), cols.max()) == \
         (15 - layers, 15 + layers, 12 - layers, 12 + layers)
+
+
+@pytest.mark.parametrize('size,reach', [(16, 4), (16, 16), (9, 6), (32, 16)])
+def test_correlate_fft_is_the_depthwise_convolution(size, reach):
+    """Against torch's direct convolution, kernels wider than the map included."""
+    torch.manual_seed(size + reach)
+    x = torch.rand(2, 3, size, size + 3, dtype=torch.float64)
+    kernel = torch.randn(3, 2 * reach + 1, 2 * reach + 1, dtype=torch.float64)
+    direct = F.conv2d(x, kernel[:, None], padding=reach, groups=3)
+    assert torch.allclose(correlate_fft(x, kernel), direct, atol=1e-10)
+
+
+def test_each_cone_spreads_a_cell_to_one_side_only_and_the_grid_turns_them_into_each_other():
+    half, spread = 8, 0.5
+    masks = cone_masks(half, 8, spread)
+    source = torch.zeros(8, 2 * half + 1, 2 * half + 1, dtype=torch.float64)
+    source[:, half, half] = 1.0
+    reached = correlate_fft(source, masks.double()) > 0.5
+    for k in range(8):
+        rows, cols = np.nonzero(reached[k].numpy())
+        dy, dx = rows - half, cols - half          # output minus source, in cells
+        away = (dx != 0) | (dy != 0)
+        # Every cell reached lies ahead along direction k within the spread, and every
+        # cell of the field in that cone is reached.
+        theta = 2 * np.pi * k / 8
+        along = dx * np.cos(theta) + dy * np.sin(theta)
+        across = -dx * np.sin(theta) + dy * np.cos(theta)
+        assert (along[away] > 0).all()
+        assert (np.abs(np.arctan2(across[away], along[away])) <= spread + 1e-9).all()
+        in_cone = [(i, j) for i in range(2 * half + 1) for j in range(2 * half + 1)
+                   if (i, j) != (half, half) and abs(np.angle(
+                       ((j - half) + 1j * (i - half)) * np.exp(-1j * theta))) <= spread + 1e-9]
+        assert len(in_cone) == int(away.sum())
+    # The transpose and the two flips map the set of masks onto itself.
+    for turned in (masks.transpose(1, 2), masks.flip(1), masks.flip(2)):
+        assert sorted(map(bytes, turned.numpy().astype(np.uint8))) == \
+            sorted(map(bytes, masks.numpy().astype(np.uint8)))
+
+
+def test_the_heading_branch_is_exactly_zero_away_from_heading_pixels():
+    """No heading pixel: the network is its local part, bit for bit; one: zero beyond reach."""
+    torch.manual_seed(5)
+    net = build_network('conv_only', 3, 32, width=4, head='exp', layers=4, padding='free',
+                        heading_reach=8, heading_channel=2).eval()
+    with torch.no_grad():
+        net.heading.kernel.uniform_(0.0, 1.0)
+        x = torch.zeros(1, 3, 32, 32)
+        x[0, 0, 14:18, 14:18] = 1.0               # an obstacle, no heading pixel
+        z, term = net.body_terms(x)
+        assert torch.equal(term, torch.zeros_like(term))
+        assert torch.equal(z, net.net(F.pad(x, (net.outside,) * 4)))
+        x[0, 2, 16, 18:21] = 1.0                  # three heading pixels
+        _, term = net.body_terms(x)
+        rows, cols = np.nonzero(term[0, 0].numpy())
+        assert len(rows) > 0 and (term >= 0).all()
+        # Within 2 cells of a pixel, a 2x2 pooled cell, the reach, and the resize back.
+        assert rows.min() >= 16 - 2 - 1 - 8 - 2 and rows.max() <= 16 + 2 + 1 + 8 + 2
+        assert cols.min() >= 18 - 2 - 1 - 8 - 2 and cols.max() <= 20 + 2 + 1 + 8 + 2
+
+
+def test_the_heading_branch_learns_from_zero_inside_its_cones_and_is_pulled_down():
+    """Zero kernels give 0 yet a gradient (the leaky backward pass), only inside the cones."""
+    from deep_learch_ros.learning.trainer import masked_regression_loss
+    torch.manual_seed(6)
+    net = build_network('conv_only', 3, 32, width=4, head='exp', layers=4,
+                        heading_reach=8, heading_channel=2)
+    x = torch.zeros(4, 3, 32, 32)
+    x[:, 0, 14:18, 12:16] = 1.0
+    x[:, 2, 16, 16:19] = 1.0
+    y = torch.full((4, 32, 32), 3.0)              # the cells want a cost far above
+    m = torch.zeros(4, 32, 32, dtype=torch.bool)
+    m[:, 10:22, 19:28] = True
+    loss = masked_regression_loss(net, x, y, m)
+    loss.backward()
+    grad = net.heading.kernel.grad
+    assert grad.abs().sum() > 0
+    assert torch.equal(grad * (1 - net.heading.cone), torch.zeros_like(grad))
+    # With a raised branch and nothing to hold it up, the sparsity term pulls it down.
+    with torch.no_grad():
+        net.heading.kernel.copy_(net.heading.cone * 0.05)
+    before = float(net.body_terms(x)[1].mean().detach())
+    optimiser = torch.optim.Adam(net.heading.parameters(), lr=1e-2)
+    nothing = torch.zeros_like(m)
+    nothing[:, 0, 0] = True
+    for _ in range(20):
+        optimiser.zero_grad()
+        masked_regression_loss(net, x, y, nothing, sparsity=0.1).backward()
+        optimiser.step()
+    assert before > 0 and float(net.body_terms(x)[1].mean().detach()) < 0.5 * before
 
 
 def test_conv_only_layers_are_checked():
@@ -557,6 +651,10 @@ def test_invalid_settings_are_refused():
         TrainConfig(eta=0)
     with pytest.raises(ValueError, match='model must be one of'):
         TrainConfig(model='resnet')
+    with pytest.raises(ValueError, match='heading_reach must be non-negative'):
+        TrainConfig(heading_reach=-1)
+    with pytest.raises(ValueError, match='heading_sparsity must be non-negative'):
+        TrainConfig(heading_sparsity=-0.1)
     with pytest.raises(ValueError, match='unknown training settings'):
         TrainConfig.from_dict({'etaa': 1})
 
@@ -622,17 +720,17 @@ def test_train_and_evaluate_on_the_command_line(tmp_path):
     assert len(proc.stderr.strip().splitlines()) == 1 and 'not a checkpoint' in proc.stderr
 
 
-def test_lidar_and_moving_object_sets_train_six_layers_by_default_a_flag_overrides_it(tmp_path):
-    for kind in ('lidar', 'moving_object'):
-        assert TrainConfig.for_kind(kind) == TrainConfig(layers=6)
+def test_each_data_set_kind_trains_its_default_network_and_flags_override_it(tmp_path):
+    assert TrainConfig.for_kind('lidar') == TrainConfig(layers=6)
+    assert TrainConfig.for_kind('moving_object') == TrainConfig(heading_reach=32)
     for kind in ('fully_observable', 'stream'):
         assert TrainConfig.for_kind(kind) == TrainConfig()
     assert TrainConfig.for_kind('moving_object', layers=5).layers == 5
     data = tmp_path / 'moving.npz'
     save_dataset(generate_dataset('moving_object', 6, 2, params_with(16),
                                   DemoParams(per_scene=3)), data)
-    layers = {}
-    for name, flags in (('default', []), ('flag', ['--layers', '3']),
+    networks = {}
+    for name, flags in (('default', []), ('flag', ['--layers', '3', '--heading-reach', '0']),
                         ('paper', ['--paper-settings', '--model', 'conv_only'])):
         out = tmp_path / name
         proc = subprocess.run([str(BIN), 'train', '--data', str(data), '--inner-steps', '2',
@@ -641,12 +739,17 @@ def test_lidar_and_moving_object_sets_train_six_layers_by_default_a_flag_overrid
                               capture_output=True, text=True, timeout=600)
         assert proc.returncode == 0, proc.stderr
         state = load_checkpoint(str(next(out.glob('K*/checkpoint.pt'))))
-        layers[name] = state['config']['layers']
-        # The network in the file has that many convolutions.
-        convs = [k for k in state['model_state'] if k.endswith('.weight')
-                 and state['model_state'][k].dim() == 4]
-        assert len(convs) == layers[name]
-    assert layers == {'default': 6, 'flag': 3, 'paper': 6}
+        config = state['config']
+        networks[name] = (config['layers'], config['heading_reach'])
+        # The network in the file is that: so many convolutions, a heading branch or none.
+        weights = state['model_state']
+        convs = [k for k in weights if k.startswith('net.') and k.endswith('.weight')
+                 and weights[k].dim() == 4]
+        assert len(convs) == config['layers']
+        assert ('heading.kernel' in weights) == bool(config['heading_reach'])
+    assert networks == {'default': (4, 32), 'flag': (3, 0), 'paper': (6, 0)}
+    assert load_checkpoint(str(next((tmp_path / 'default').glob('K*/checkpoint.pt'))))[
+        'model_state']['heading.kernel'].shape == (8, 33, 33)
 
 
 TIMING_COLUMNS = ('wall_seconds', 'plan_seconds', 'target_seconds', 'projection_seconds',
@@ -696,7 +799,8 @@ def test_training_flags_are_the_config_fields_and_paper_settings_start_from_the_
     parser = build_parser()
     base = ['train', '--data', 'x.npz', '--out', 'o']
     assert _train_config(parser.parse_args(base), 'fully_observable') == TrainConfig()
-    assert _train_config(parser.parse_args(base), 'moving_object') == TrainConfig(layers=6)
+    assert _train_config(parser.parse_args(base), 'moving_object') == \
+        TrainConfig(heading_reach=32)
     paper = _train_config(parser.parse_args(base + ['--paper-settings', '--width', '16']),
                           'moving_object')
     assert paper == TrainConfig.paper(width=16)

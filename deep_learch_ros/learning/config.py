@@ -36,12 +36,13 @@ def _setting(default, help_text: str):
 #: The settings that make the network: a run cannot change them (the others it can,
 #: from one iteration to the next: see :meth:`LearchTrainer.set_config`).
 NETWORK_SETTINGS = ('model', 'width', 'upsample', 'padding', 'dilated', 'layers',
-                    'exponentiated', 'cost_floor', 'seed')
+                    'heading_reach', 'exponentiated', 'cost_floor', 'seed')
 
 #: Settings added after checkpoints were first written, each with the value that
 #: reproduces the runs made before it: a checkpoint without one was trained so.
 LATER_SETTINGS = {'occupied_above': 0.0, 'layers': 6, 'precision': 'float32',
-                  'padding': 'zeros', 'upsample': 'deconv'}
+                  'padding': 'zeros', 'upsample': 'deconv', 'heading_reach': 0,
+                  'heading_sparsity': 0.0}
 
 #: The projection's arithmetic: float32, or bfloat16 autocast of its forward and backward
 #: passes (weights, Adam, the loss's sum and every prediction stay float32).
@@ -64,7 +65,14 @@ class TrainConfig:
     dilated: bool = _setting(False, 'conv_only of six dilated convolutions (receptive field 37 '
                              'cells; with layers 6)')
     layers: int = _setting(4, "conv_only's 3x3 convolutions (receptive field 2 layers + 1 "
-                           'cells; 6 on lidar and moving_object data, see for_kind; the paper: 6)')
+                           'cells; 6 on lidar data, see for_kind; the paper: 6)')
+    heading_reach: int = _setting(0, 'conv_only: a branch that raises the cost up to this '
+                                  "many cells ahead of a moving object's heading pixels, "
+                                  'exactly 0 elsewhere (0: none; 32 on moving_object data, '
+                                  'see for_kind)')
+    heading_sparsity: float = _setting(3e-3, 'with heading_reach: the weight of the heading '
+                                       "branch's mean in the projection's loss (an L1 pull "
+                                       'to 0 where no path holds it up)')
     inner_steps: int = _setting(500, 'K, CNN training steps per LEARCH iteration')
     batch_scenes: int = _setting(32, 'scenes per projection batch')
     learning_rate: float = _setting(1e-3, "Adam's step size")
@@ -115,12 +123,15 @@ class TrainConfig:
                      'augmented_floor'):
             if not getattr(self, name) > 0:
                 problems.append(f'{name} must be positive')
-        for name in ('proximal', 'weight_decay', 'margin_scale', 'occupied_above'):
+        for name in ('proximal', 'weight_decay', 'margin_scale', 'occupied_above',
+                     'heading_sparsity'):
             if not getattr(self, name) >= 0:
                 problems.append(f'{name} must be non-negative')
         if not 0 <= self.average < 1:
             problems.append('average must lie in [0, 1)')
         problems += conv_only_problems(self.layers, self.dilated)
+        if self.heading_reach < 0:
+            problems.append('heading_reach must be non-negative')
         if self.padding not in PADDINGS:
             problems.append(f'padding must be one of {", ".join(PADDINGS)}')
         elif self.padding == 'free' and self.model != 'conv_only':
@@ -157,8 +168,9 @@ class TrainConfig:
         """
         Return the package's defaults for data sets of ``kind`` (with ``overrides``).
 
-        :data:`.kind_defaults.KIND_SETTINGS`: six layers for lidar and the moving
-        object; every other kind (and a stream of received scenes) gets the defaults.
+        :data:`.kind_defaults.KIND_SETTINGS`: six layers for lidar, the heading branch
+        for the moving object; every other kind (and a stream of received scenes) gets
+        the defaults.
         """
         return cls(**{**kind_settings(kind), **overrides})
 

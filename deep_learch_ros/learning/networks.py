@@ -10,6 +10,9 @@ layer's output ``z`` becomes ``softplus(z) + floor``, a cost never below
   six: a receptive field of 13 cells, ``2 layers + 1``); with ``dilated``
   the six's dilations are :data:`DILATIONS`, a receptive field of 37 cells
   (the cost ahead of a moving object reaches 0.35 of the grid past it).
+  With ``heading_reach`` > 0 a :class:`HeadingReach` branch adds to its output
+  a long-range term ahead of a moving object's heading pixels, exactly 0
+  elsewhere.
 * ``conv_deconv``: four 3x3 convolutions, each followed by 2x max-pooling; a
   1x1 convolution at the bottleneck; four 2x upsampling stages back up.
   The grid side must be divisible by 16.
@@ -36,6 +39,8 @@ resize, then a 3x3 convolution; or ``'deconv'``, the paper's stride-2
 transposed convolution (kernel 4), whose uneven overlap prints a
 checkerboard on the learned map.
 """
+
+import math
 
 import torch
 from torch import nn
@@ -102,21 +107,148 @@ class CostNetwork(nn.Module):
         """Raise :class:`GridSizeError` if the network cannot take an H x W grid."""
 
     def body(self, x: torch.Tensor) -> torch.Tensor:
-        raise NotImplementedError
+        """Return the last layer's output z [B, 1, H, W] for inputs [B, C, H, W]."""
+        return self.body_terms(x)[0]
+
+    def body_terms(self, x: torch.Tensor):
+        """
+        Return (z [B, 1, H, W], the sparse term [B, 1, H, W] within z, or None).
+
+        The sparse term (``conv_only``'s :class:`HeadingReach`) is one the projection
+        pulls towards 0 (``heading_sparsity``); networks without one return None.
+        A network defines this or :meth:`body`.
+        """
+        return self.body(x), None
+
+    def outputs(self, x: torch.Tensor, log_space: bool = True):
+        """Return (log-costs, or costs unless ``log_space``, [B, H, W]; the sparse term)."""
+        self.check_size(x.shape[-2], x.shape[-1])
+        z, term = self.body_terms(x)
+        if self.head == 'exp':
+            z = z[:, 0].clamp(-12.0, 12.0)
+            return (z if log_space else torch.exp(z)), term
+        cost = F.softplus(z[:, 0]) + self.floor
+        return (torch.log(cost) if log_space else cost), term
 
     def log_cost(self, x: torch.Tensor) -> torch.Tensor:
         """Return log-costs [B, H, W] for inputs [B, C, H, W]."""
-        if self.head == 'exp':
-            self.check_size(x.shape[-2], x.shape[-1])
-            return self.body(x)[:, 0].clamp(-12.0, 12.0)
-        return torch.log(self.forward(x))
+        return self.outputs(x, log_space=True)[0]
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """Return costs [B, H, W] for inputs [B, C, H, W]."""
-        self.check_size(x.shape[-2], x.shape[-1])
-        if self.head == 'exp':
-            return torch.exp(self.body(x)[:, 0].clamp(-12.0, 12.0))
-        return F.softplus(self.body(x)[:, 0]) + self.floor
+        return self.outputs(x, log_space=False)[0]
+
+
+def correlate_fft(x: torch.Tensor, kernel: torch.Tensor) -> torch.Tensor:
+    """
+    Return the depthwise cross-correlation of x [B, C, H, W] with kernel [C, 2R+1, 2R+1].
+
+    ``out[b, c, i, j] = sum_{a, d} kernel[c, a, d] x[b, c, i + a - R, j + d - R]``,
+    zeros outside the map: what ``F.conv2d(x, kernel[:, None], padding=R, groups=C)``
+    gives, by FFT (a 33x33 kernel on a 32x32 map is 10 to 20 times cheaper so).
+    """
+    height, width = x.shape[-2:]
+    reach = (kernel.shape[-1] - 1) // 2
+    # A circular correlation over rows x cols: at least H + R, so that no tap reaching
+    # past the map wraps onto it, and at least 2R + 1, so that the kernel fits.
+    rows, cols = max(height + reach, 2 * reach + 1), max(width + reach, 2 * reach + 1)
+    flipped = torch.flip(kernel, (-2, -1))
+    # The flipped kernel with its centre at (0, 0), wrapped round.
+    placed = F.pad(flipped, (0, cols - flipped.shape[-1], 0, rows - flipped.shape[-2]))
+    placed = torch.roll(placed, shifts=(-reach, -reach), dims=(-2, -1))
+    spectrum = torch.fft.rfft2(x, s=(rows, cols)) * torch.fft.rfft2(placed, s=(rows, cols))
+    return torch.fft.irfft2(spectrum, s=(rows, cols))[..., :height, :width]
+
+
+def cone_masks(half: int, directions: int = 8, spread: float = 0.5) -> torch.Tensor:
+    """
+    Return masks [directions, 2 half + 1, 2 half + 1] for :func:`correlate_fft` kernels.
+
+    Mask k is 1 where the kernel carries a source cell to an output cell that lies
+    within ``spread`` radians of direction ``2 pi k / directions`` from it (angles
+    from +x, the column, towards +y, the row), and at the source itself; 0 elsewhere.
+    The set is closed under the grid's 8 symmetries (for 8 directions), which permute
+    its masks.
+    """
+    offsets = torch.arange(-half, half + 1, dtype=torch.float64)
+    # kernel[a, d] carries source (i + a - half, j + d - half) to output (i, j).
+    rows = -offsets[:, None].expand(2 * half + 1, 2 * half + 1)
+    cols = -offsets[None, :].expand(2 * half + 1, 2 * half + 1)
+    angle = torch.atan2(rows, cols)
+    centre = (rows == 0) & (cols == 0)
+    masks = []
+    for k in range(directions):
+        off = torch.remainder(angle - 2 * math.pi * k / directions + math.pi,
+                              2 * math.pi) - math.pi
+        masks.append(((off.abs() <= spread) | centre).float())
+    return torch.stack(masks)
+
+
+class HeadingReach(nn.Module):
+    """
+    A long-range, non-negative log-cost term ahead of a moving object's heading pixels.
+
+    A local detector (three 3x3 convolutions) gives 8 features through a ReLU, kept
+    within 2 cells of a heading pixel (input channel ``heading_channel``) and 0
+    elsewhere. At half resolution, feature k is spread by a kernel of reach ``reach``
+    cells (by FFT, :func:`correlate_fft`) that is nonzero only inside cone k of
+    :func:`cone_masks` (8 directions, :data:`CONE_SPREAD`): each feature can only raise
+    the cost on one side of where it fires, the side the detector learns to be ahead.
+    The kernels start at 0. The sum ``u``, resized back, gives ``u - t`` where that is
+    positive and exactly 0 elsewhere (``t`` :data:`THRESHOLD`, above the FFT's
+    round-off), so every cell that no cone reaches keeps the value the local network
+    gives it, bit for bit (ties in the far field are what the rank correlation
+    rewards, as the true cost has them). The backward pass is a leaky ReLU's (slope
+    :data:`LEAK` below ``t``), so cells at 0 still learn (without it the branch dies at
+    once); the output is bounded by ``BOUND tanh(. / BOUND)``, above the truth's
+    heading term (at most log 7 = 1.95 in log-cost on the moving-object set).
+    :func:`.trainer.masked_regression_loss` pulls its mean towards 0 (an L1 term,
+    ``heading_sparsity``) where the paths do not hold it up.
+
+    Without it, four ``conv_only`` layers see 4 cells past the heading pixels and price
+    the cells beyond as the far field; wider fields (more layers, dilations, ungated
+    long-range branches) untie the far field and lose more rank than they gain
+    (README, "Learned-cost quality").
+    """
+
+    CONE_SPREAD = 0.4
+    THRESHOLD = 1e-4
+    LEAK = 0.1
+    BOUND = 2.5
+
+    def __init__(self, in_channels: int, reach: int, heading_channel: int,
+                 features: int = 8, hidden: int = 16):
+        super().__init__()
+        self.heading_channel = heading_channel
+        self.detect = nn.Sequential(nn.Conv2d(in_channels, hidden, 3, padding=1),
+                                    nn.PReLU(hidden),
+                                    nn.Conv2d(hidden, hidden, 3, padding=1), nn.PReLU(hidden),
+                                    nn.Conv2d(hidden, features, 3, padding=1))
+        half = max(reach // 2, 1)
+        self.kernel = nn.Parameter(torch.zeros(features, 2 * half + 1, 2 * half + 1))
+        self.register_buffer('cone', cone_masks(half, features, self.CONE_SPREAD))
+
+    def forward(self, x: torch.Tensor):
+        """
+        Return the term [B, 1, H, W] for inputs x [B, C, H, W], as added and as penalised.
+
+        The two have the same values. The one added to the log-cost has the leaky
+        gradient; the one the L1 pull acts on has the ReLU's own, so that the pull stops
+        at 0 instead of driving the cells at 0 further down (with the leaky gradient,
+        lambda 0.003 ran the training away: docs/results/quality/screens/README.md).
+        """
+        heading = x[:, self.heading_channel:self.heading_channel + 1]
+        near = F.max_pool2d(heading, 5, stride=1, padding=2)
+        features = F.avg_pool2d(F.relu(self.detect(x)) * near, 2, ceil_mode=True)
+        u = correlate_fft(features, self.kernel * self.cone).sum(1, keepdim=True)
+        u = F.interpolate(u, size=x.shape[-2:], mode='bilinear', align_corners=False)
+        u = u - self.THRESHOLD
+        hard = F.relu(u)
+        leaky = F.leaky_relu(u, self.LEAK)
+        # hard's value with leaky's gradient
+        out = leaky + (hard - leaky).detach()
+        return (self.BOUND * torch.tanh(out / self.BOUND),
+                self.BOUND * torch.tanh(hard / self.BOUND))
 
 
 class ConvOnly(CostNetwork):
@@ -124,7 +256,8 @@ class ConvOnly(CostNetwork):
 
     def __init__(self, in_channels: int, width: int = 32, floor: float = 0.05,
                  head: str = 'softplus', dilated: bool = False, layers: int = 6,
-                 outside_free: bool = False):
+                 outside_free: bool = False, heading_reach: int = 0,
+                 heading_channel: int = 2):
         super().__init__(floor, head)
         problems = conv_only_problems(layers, dilated)
         if problems:
@@ -141,12 +274,16 @@ class ConvOnly(CostNetwork):
         convs += [_block(conv(width, width, d), width) for d in dil[1:-1]]
         convs += [conv(width, 1, dil[-1])]
         self.net = nn.Sequential(*convs)
+        self.heading = (HeadingReach(in_channels, heading_reach, heading_channel)
+                        if heading_reach else None)
 
-    def body(self, x):
-        if self.outside:
-            # Free space is zero in every input channel (learning.encoding).
-            x = F.pad(x, (self.outside,) * 4)
-        return self.net(x)
+    def body_terms(self, x):
+        # Free space is zero in every input channel (learning.encoding).
+        z = self.net(F.pad(x, (self.outside,) * 4) if self.outside else x)
+        if self.heading is None:
+            return z, None
+        term, penalised = self.heading(x)
+        return z + term, penalised
 
 
 class ConvDeconv(CostNetwork):
@@ -220,12 +357,14 @@ def network_padding(name: str, padding: str) -> str:
 def build_network(name: str, in_channels: int, size: int, width: int = 32,
                   floor: float = 0.05, head: str = 'softplus', upsample: str = 'resize',
                   dilated: bool = False, padding: str = 'auto',
-                  layers: int = 6) -> CostNetwork:
+                  layers: int = 6, heading_reach: int = 0,
+                  heading_channel: int = 2) -> CostNetwork:
     """
     Build network ``name`` (one of :data:`NETWORKS`) for size x size grids.
 
-    ``upsample`` applies to the two encoder-decoders, ``dilated`` and
-    ``layers`` to ``conv_only``, ``padding`` (one of :data:`PADDINGS`) to every convolution
+    ``upsample`` applies to the two encoder-decoders, ``dilated``, ``layers`` and
+    ``heading_reach`` (input channel ``heading_channel`` the heading pixels) to
+    ``conv_only``, ``padding`` (one of :data:`PADDINGS`) to every convolution
     that pads; ``'free'`` (``conv_only`` alone) pads the input instead, with free space.
     """
     if padding not in PADDINGS:
@@ -235,7 +374,8 @@ def build_network(name: str, in_channels: int, size: int, width: int = 32,
         raise ValueError(f"padding 'free' is conv_only's alone, not {name}'s")
     if name == 'conv_only':
         net = ConvOnly(in_channels, width, floor, head, dilated, layers,
-                       outside_free=padding == 'free')
+                       outside_free=padding == 'free', heading_reach=heading_reach,
+                       heading_channel=heading_channel)
     elif name == 'conv_deconv':
         net = ConvDeconv(in_channels, width, floor, head, upsample)
     elif name == 'conv_deconv_linear':
@@ -246,5 +386,6 @@ def build_network(name: str, in_channels: int, size: int, width: int = 32,
     net.check_size(size, size)
     for module in net.modules():
         if isinstance(module, nn.Conv2d) and any(module.padding):
-            module.padding_mode = padding
+            # (free: only the heading branch's detector pads, and free space is zeros)
+            module.padding_mode = 'zeros' if padding == 'free' else padding
     return net

@@ -250,7 +250,8 @@ class LearchTrainer:
             x = x.contiguous(memory_format=self.memory_format)
             with autocast:
                 loss = self.regression_loss(self.net, x, y.contiguous(), m.contiguous(),
-                                            log_space=cfg.exponentiated)
+                                            log_space=cfg.exponentiated,
+                                            sparsity=cfg.heading_sparsity)
             optimiser.zero_grad(set_to_none=True)
             loss.backward()
             add_penalty_gradients(params, anchor, cfg.proximal, cfg.weight_decay)
@@ -421,18 +422,22 @@ def projection_autocast(device: torch.device, precision: str):
 
 
 def masked_regression_loss(net, x: torch.Tensor, y: torch.Tensor, m: torch.Tensor,
-                           log_space: bool = True) -> torch.Tensor:
+                           log_space: bool = True, sparsity: float = 0.0) -> torch.Tensor:
     """
     Return ``1/2 mean over m of (log c - y)^2`` for inputs x [B, C, H, W].
 
     y [B, H, W] are log-cost targets (costs when not ``log_space``), m [B, H, W]
     the cells that have one. The mean is a masked sum over a fixed-size tensor
     (not ``[m]`` indexing, whose size changes batch to batch), so a compiled
-    graph is reused.
+    graph is reused. Plus ``sparsity`` times the mean over every cell of the
+    network's sparse term (:meth:`.networks.CostNetwork.body_terms`), if it has one.
     """
-    pred = net.log_cost(x) if log_space else net(x)
+    pred, term = net.outputs(x, log_space)
     err = torch.where(m, pred - y, 0.0)
-    return 0.5 * (err ** 2).sum() / m.sum()
+    loss = 0.5 * (err ** 2).sum() / m.sum()
+    if sparsity and term is not None:
+        loss = loss + sparsity * term.mean()
+    return loss
 
 
 def add_penalty_gradients(params: list, anchor: list, proximal: float,
@@ -462,7 +467,9 @@ def network_for(config: TrainConfig, size: int):
     return build_network(config.model, len(CHANNELS), size, config.width, config.cost_floor,
                          head='exp' if config.exponentiated else 'softplus',
                          upsample=config.upsample, dilated=config.dilated,
-                         layers=config.layers, padding=config.padding)
+                         layers=config.layers, padding=config.padding,
+                         heading_reach=config.heading_reach,
+                         heading_channel=CHANNELS.index('heading'))
 
 
 def held_out_costs(state: dict, dataset, device: str = 'cpu', scenes: str = 'validation'):
