@@ -229,14 +229,28 @@ def test_the_default_padding_of_an_encoder_decoder_is_replicate(name):
 
 @pytest.mark.skipif(shutil.which('g++') is None and shutil.which('c++') is None,
                     reason='torch.compile on CPU needs a C++ compiler')
-def test_a_compiled_projection_follows_the_eager_one():
+@pytest.mark.parametrize('network', ['dilated', 'heading'])
+def test_a_compiled_projection_follows_the_eager_one(network):
     # dilated: the replicate padding of 1, 2, 4 and 8 cells, built by concatenation
-    # when compiled (replicate_pad), by PyTorch's own padding when eager.
-    data = small_dataset(n=12, demos=4)
-    config = TrainConfig(model='conv_only', width=4, inner_steps=8, dilated=True, layers=6,
-                         padding='replicate', batch_scenes=4, seed=2)
+    # when compiled (replicate_pad), by PyTorch's own padding when eager. heading: the
+    # heading branch (its FFT, its detector's replicate padding, its L1 term) raised.
+    if network == 'dilated':
+        data = small_dataset(n=12, demos=4)
+        config = TrainConfig(model='conv_only', width=4, inner_steps=8, dilated=True,
+                             layers=6, padding='replicate', batch_scenes=4, seed=2)
+    else:
+        data = generate_dataset('moving_object', 12, 3, params_with(16),
+                                DemoParams(per_scene=4))
+        config = TrainConfig(model='conv_only', width=4, inner_steps=8, layers=4,
+                             heading_reach=8, padding='replicate', batch_scenes=4, seed=2)
     eager = LearchTrainer(data, config)
     compiled = LearchTrainer(data, config, compile_projection=True)
+    if network == 'heading':
+        for trainer in (eager, compiled):
+            with torch.no_grad():
+                trainer.net.heading.kernel.copy_(trainer.net.heading.cone * 0.05)
+        with torch.no_grad():
+            assert float(eager.net.eval().body_terms(eager.train.inputs)[1].max()) > 0
     costs = eager.costs(eager.train.inputs)
     rng = np.random.default_rng(1)
     mask = rng.uniform(size=costs.shape) < 0.3
@@ -246,7 +260,7 @@ def test_a_compiled_projection_follows_the_eager_one():
     results = []
     for trainer in (eager, compiled):
         trainer.net.train()
-        loss = trainer.regression_loss(trainer.net, x, y, m)
+        loss = trainer.regression_loss(trainer.net, x, y, m, sparsity=config.heading_sparsity)
         loss.backward()
         results.append((float(loss), [p.grad.clone() for p in trainer.net.parameters()],
                         [b.clone() for b in trainer.net.buffers()]))

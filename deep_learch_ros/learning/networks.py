@@ -238,10 +238,10 @@ class HeadingReach(nn.Module):
                  features: int = 8, hidden: int = 16):
         super().__init__()
         self.heading_channel = heading_channel
-        self.detect = nn.Sequential(nn.Conv2d(in_channels, hidden, 3, padding=1),
-                                    nn.PReLU(hidden),
-                                    nn.Conv2d(hidden, hidden, 3, padding=1), nn.PReLU(hidden),
-                                    nn.Conv2d(hidden, features, 3, padding=1))
+        # Conv2d: the padding build_network gives, replicate included, compiles
+        self.detect = nn.Sequential(Conv2d(in_channels, hidden, 3, padding=1), nn.PReLU(hidden),
+                                    Conv2d(hidden, hidden, 3, padding=1), nn.PReLU(hidden),
+                                    Conv2d(hidden, features, 3, padding=1))
         half = max(reach // 2, 1)
         self.kernel = nn.Parameter(torch.zeros(features, 2 * half + 1, 2 * half + 1))
         self.register_buffer('cone', cone_masks(half, features, self.CONE_SPREAD))
