@@ -387,18 +387,19 @@ def test_a_checkpoint_from_before_a_later_setting_resumes_as_it_was_trained():
     """
     A checkpoint without a later setting: as the code was, zero padding and deconvolutions too.
 
-    Without occupied_above, layers, precision, padding, upsample, heading_reach or
-    heading_sparsity: 0, 6 layers, float32, PyTorch's zero padding, the paper's
-    transposed convolutions, no heading branch and no pull on it.
+    Without occupied_above, layers, precision, padding, upsample or the heading
+    branch's settings: 0, 6 layers, float32, PyTorch's zero padding, the paper's
+    transposed convolutions, no heading branch (no pull on it, the full step size).
     """
     data = small_dataset()
     old = TrainConfig(width=8, inner_steps=2, seed=4, occupied_above=0.0, layers=6,
-                      padding='zeros', upsample='deconv', heading_sparsity=0.0)
+                      padding='zeros', upsample='deconv', heading_sparsity=0.0,
+                      heading_lr_scale=1.0)
     trainer = LearchTrainer(data, old)
     trainer.run(1)
     state = trainer.state()
     for name in ('occupied_above', 'layers', 'precision', 'padding', 'upsample',
-                 'heading_reach', 'heading_sparsity'):
+                 'heading_reach', 'heading_sparsity', 'heading_lr_scale'):
         del state['config'][name]
     assert TrainConfig.from_dict(state['config']) == old
     resumed = LearchTrainer(data, old)
@@ -501,6 +502,28 @@ def test_the_heading_branch_is_exactly_zero_away_from_heading_pixels():
         # Within 2 cells of a pixel, a 2x2 pooled cell, the reach, and the resize back.
         assert rows.min() >= 16 - 2 - 1 - 8 - 2 and rows.max() <= 16 + 2 + 1 + 8 + 2
         assert cols.min() >= 18 - 2 - 1 - 8 - 2 and cols.max() <= 20 + 2 + 1 + 8 + 2
+
+
+def test_the_projection_steps_the_heading_branch_at_its_own_rate():
+    """Adam's first step moves each weight by its rate (|m / sqrt(v)| = 1): the branch 0.1x."""
+    data = generate_dataset('moving_object', 8, 2, params_with(16), DemoParams(per_scene=3))
+    config = TrainConfig(width=4, layers=4, heading_reach=8, heading_lr_scale=0.1,
+                         learning_rate=1e-2, inner_steps=1, batch_scenes=8, augment=False)
+    trainer = LearchTrainer(data, config)
+    with torch.no_grad():
+        trainer.net.heading.kernel.copy_(trainer.net.heading.cone * 0.05)
+    costs = trainer.costs(trainer.train.inputs)
+    rng = np.random.default_rng(0)
+    targets = (np.log(costs) + rng.normal(0, 0.5, costs.shape)).astype(np.float32)
+    mask = rng.uniform(size=costs.shape) < 0.5
+    before = {k: v.detach().clone() for k, v in trainer.net.named_parameters()}
+    trainer.project(targets, mask)
+    moved = {k: float((v.detach() - before[k]).abs().max())
+             for k, v in trainer.net.named_parameters()}
+    assert moved['net.0.0.weight'] == pytest.approx(1e-2, rel=1e-3)
+    assert moved['heading.kernel'] == pytest.approx(1e-3, rel=1e-3)
+    assert moved['heading.detect.0.weight'] == pytest.approx(1e-3, rel=1e-3)
+    assert max(v for k, v in moved.items() if k.startswith('heading.')) <= 1e-3 * 1.001
 
 
 def test_the_heading_branch_learns_from_zero_inside_its_cones_and_is_pulled_down():
@@ -669,6 +692,8 @@ def test_invalid_settings_are_refused():
         TrainConfig(heading_reach=-1)
     with pytest.raises(ValueError, match='heading_sparsity must be non-negative'):
         TrainConfig(heading_sparsity=-0.1)
+    with pytest.raises(ValueError, match='heading_lr_scale must be positive'):
+        TrainConfig(heading_lr_scale=0)
     with pytest.raises(ValueError, match='unknown training settings'):
         TrainConfig.from_dict({'etaa': 1})
 
@@ -735,8 +760,8 @@ def test_train_and_evaluate_on_the_command_line(tmp_path):
 
 
 def test_each_data_set_kind_trains_its_default_network_and_flags_override_it(tmp_path):
-    for kind in ('lidar', 'moving_object'):
-        assert TrainConfig.for_kind(kind) == TrainConfig(layers=6)
+    assert TrainConfig.for_kind('lidar') == TrainConfig(layers=6)
+    assert TrainConfig.for_kind('moving_object') == TrainConfig(heading_reach=32)
     for kind in ('fully_observable', 'stream'):
         assert TrainConfig.for_kind(kind) == TrainConfig()
     assert TrainConfig.for_kind('moving_object', layers=5).layers == 5
@@ -744,7 +769,7 @@ def test_each_data_set_kind_trains_its_default_network_and_flags_override_it(tmp
     save_dataset(generate_dataset('moving_object', 6, 2, params_with(16),
                                   DemoParams(per_scene=3)), data)
     networks = {}
-    for name, flags in (('default', []), ('flag', ['--layers', '3', '--heading-reach', '32']),
+    for name, flags in (('default', []), ('flag', ['--layers', '3', '--heading-reach', '0']),
                         ('paper', ['--paper-settings', '--model', 'conv_only'])):
         out = tmp_path / name
         proc = subprocess.run([str(BIN), 'train', '--data', str(data), '--inner-steps', '2',
@@ -761,8 +786,8 @@ def test_each_data_set_kind_trains_its_default_network_and_flags_override_it(tmp
                  and weights[k].dim() == 4]
         assert len(convs) == config['layers']
         assert ('heading.kernel' in weights) == bool(config['heading_reach'])
-    assert networks == {'default': (6, 0), 'flag': (3, 32), 'paper': (6, 0)}
-    assert load_checkpoint(str(next((tmp_path / 'flag').glob('K*/checkpoint.pt'))))[
+    assert networks == {'default': (4, 32), 'flag': (3, 0), 'paper': (6, 0)}
+    assert load_checkpoint(str(next((tmp_path / 'default').glob('K*/checkpoint.pt'))))[
         'model_state']['heading.kernel'].shape == (8, 33, 33)
 
 
@@ -813,7 +838,8 @@ def test_training_flags_are_the_config_fields_and_paper_settings_start_from_the_
     parser = build_parser()
     base = ['train', '--data', 'x.npz', '--out', 'o']
     assert _train_config(parser.parse_args(base), 'fully_observable') == TrainConfig()
-    assert _train_config(parser.parse_args(base), 'moving_object') == TrainConfig(layers=6)
+    assert _train_config(parser.parse_args(base), 'moving_object') == \
+        TrainConfig(heading_reach=32)
     paper = _train_config(parser.parse_args(base + ['--paper-settings', '--width', '16']),
                           'moving_object')
     assert paper == TrainConfig.paper(width=16)

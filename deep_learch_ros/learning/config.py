@@ -42,7 +42,7 @@ NETWORK_SETTINGS = ('model', 'width', 'upsample', 'padding', 'dilated', 'layers'
 #: reproduces the runs made before it: a checkpoint without one was trained so.
 LATER_SETTINGS = {'occupied_above': 0.0, 'layers': 6, 'precision': 'float32',
                   'padding': 'zeros', 'upsample': 'deconv', 'heading_reach': 0,
-                  'heading_sparsity': 0.0}
+                  'heading_sparsity': 0.0, 'heading_lr_scale': 1.0}
 
 #: The projection's arithmetic: float32, or bfloat16 autocast of its forward and backward
 #: passes (weights, Adam, the loss's sum and every prediction stay float32).
@@ -65,14 +65,17 @@ class TrainConfig:
     dilated: bool = _setting(False, 'conv_only of six dilated convolutions (receptive field 37 '
                              'cells; with layers 6)')
     layers: int = _setting(4, "conv_only's 3x3 convolutions (receptive field 2 layers + 1 "
-                           'cells; 6 on lidar and moving_object data, see for_kind; the paper: 6)')
+                           'cells; 6 on lidar data, see for_kind; the paper: 6)')
     heading_reach: int = _setting(0, 'conv_only: a branch that raises the cost up to this '
                                   "many cells ahead of a moving object's heading pixels, "
-                                  'exactly 0 elsewhere (0: none; experimental: its training '
-                                  'is unstable beyond a dozen iterations, see the README)')
+                                  'exactly 0 elsewhere (0: none; 32 on moving_object data, '
+                                  'see for_kind)')
     heading_sparsity: float = _setting(3e-3, 'with heading_reach: the weight of the heading '
                                        "branch's mean in the projection's loss (an L1 pull "
                                        'to 0 where no path holds it up)')
+    heading_lr_scale: float = _setting(0.1, "with heading_reach: the heading branch's Adam "
+                                       'step size, times learning_rate (at 1 its training '
+                                       'runs away)')
     inner_steps: int = _setting(500, 'K, CNN training steps per LEARCH iteration')
     batch_scenes: int = _setting(32, 'scenes per projection batch')
     learning_rate: float = _setting(1e-3, "Adam's step size")
@@ -120,7 +123,7 @@ class TrainConfig:
         if self.batch_scenes < 2:
             problems.append('batch_scenes must be at least 2 (BatchNorm needs a batch)')
         for name in ('learning_rate', 'eta', 'eta_m', 'margin_sigma', 'cost_floor',
-                     'augmented_floor'):
+                     'augmented_floor', 'heading_lr_scale'):
             if not getattr(self, name) > 0:
                 problems.append(f'{name} must be positive')
         for name in ('proximal', 'weight_decay', 'margin_scale', 'occupied_above',
@@ -168,8 +171,9 @@ class TrainConfig:
         """
         Return the package's defaults for data sets of ``kind`` (with ``overrides``).
 
-        :data:`.kind_defaults.KIND_SETTINGS`: six layers for lidar and the moving
-        object; every other kind (and a stream of received scenes) gets the defaults.
+        :data:`.kind_defaults.KIND_SETTINGS`: six layers for lidar, the heading branch
+        for the moving object; every other kind (and a stream of received scenes) gets
+        the defaults.
         """
         return cls(**{**kind_settings(kind), **overrides})
 

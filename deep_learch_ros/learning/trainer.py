@@ -223,12 +223,28 @@ class LearchTrainer:
                     value.copy_(new[key])
 
     # ------------------------------------------------------------- iteration
+    def _parameter_groups(self, params: list) -> list:
+        """
+        Return Adam's parameter groups: ``params``, the heading branch's apart if there is one.
+
+        The branch steps at ``heading_lr_scale`` times the learning rate: at the full
+        rate its training ran away after 12 to 17 LEARCH iterations on the moving-object
+        set (docs/results/quality/heading_branch/).
+        """
+        heading = getattr(self.net, 'heading', None)
+        if heading is None:
+            return params
+        branch = {id(p) for p in heading.parameters()}
+        return [{'params': [p for p in params if id(p) not in branch]},
+                {'params': [p for p in params if id(p) in branch],
+                 'lr': self.config.learning_rate * self.config.heading_lr_scale}]
+
     def project(self, targets: np.ndarray, mask: np.ndarray) -> float:
         """Run the K Adam steps of eq. 5 on (targets, mask) [N, H, W]; return the last loss."""
         cfg = self.config
         params = list(self.net.parameters())
         anchor = [p.detach().clone() for p in params]
-        optimiser = torch.optim.Adam(params, lr=cfg.learning_rate)
+        optimiser = torch.optim.Adam(self._parameter_groups(params), lr=cfg.learning_rate)
         target = torch.from_numpy(targets).to(self.device)
         keep = torch.from_numpy(mask).to(self.device)
         n = len(target)

@@ -67,7 +67,8 @@ LIVE_SETTINGS = {
     'margin_sigma': (1e-3, 1e3), 'augmented_floor': (1e-9, 1e3),
     'validation_fraction': (1e-3, 0.999), 'average': (0.0, 0.999), 'eta_schedule': None,
     'augment': None, 'precision': None,
-    'lethal_occupied': None, 'occupied_above': (0.0, 1e6), 'heading_sparsity': (0.0, 1e3)}
+    'lethal_occupied': None, 'occupied_above': (0.0, 1e6), 'heading_sparsity': (0.0, 1e3),
+    'heading_lr_scale': (1e-6, 1e3)}
 
 #: The buffer's limits (all may change while the node runs) and the least value of each.
 BUFFER_LIMITS = {'max_scenes': (2000, 1, 'scenes kept (the oldest dropped, counted)'),
