@@ -8,8 +8,8 @@ Usage: python bench/learning_quality.py [--kinds fully_observable,lidar,moving_o
 For each data set and seed: a fresh data set of ``--scenes`` scenes (seed s), the
 trainer's seeded 0.2 validation split held out (800 scenes: the issue's 640
 training scenes), ``--iterations`` LEARCH iterations of the package's defaults
-for the kind (:meth:`TrainConfig.for_kind`: six layers on lidar, a heading branch
-on the moving object) with the ``--set`` overrides. Reported on the held-out scenes,
+for the kind (:meth:`TrainConfig.for_kind`: six layers on lidar and moving object)
+with the ``--set`` overrides. Reported on the held-out scenes,
 beside reference rows measured on the same scenes: the true cost (the ceiling),
 a constant cost with the occupied cells lethal (no learning, the floor), on
 the lidar set the true cost's formula on the seen obstacles (``sensor``), and

@@ -3,9 +3,8 @@ Two robots' graphs side by side (namespaces robot1 and robot2), under launch_tes
 
 Each learns from its own world alone: its learner never counts more scenes than its own
 world published, though both worlds publish in the same domain. robot2's world is the
-moving-object set, so its learner takes that set's default network (a heading branch of
-reach 32 on four layers), robot1's the parameter file's (none). Needs the ROS 2 launch
-tooling; skipped where it is absent.
+moving-object set, so its learner takes that set's default depth (six layers), robot1's
+the parameter file's four. Needs the ROS 2 launch tooling; skipped where it is absent.
 """
 
 import os
@@ -70,9 +69,8 @@ class TestTwoGraphsLearnApart(unittest.TestCase):
                 self.assertGreater(learner, 0, robot)
                 # Status lags a second behind: its own world's count, never both worlds'.
                 self.assertLessEqual(learner, world + 3, robot)
-            self.assertEqual(probe.parameter('/robot1/learner', 'heading_reach'), 0)
-            self.assertEqual(probe.parameter('/robot2/learner', 'heading_reach'), 32)
-            self.assertEqual(probe.parameter('/robot2/learner', 'layers'), 4)
+            self.assertEqual(probe.parameter('/robot1/learner', 'layers'), 4)
+            self.assertEqual(probe.parameter('/robot2/learner', 'layers'), 6)
             self.assertEqual(probe.parameter('/robot2/world_publisher', 'dataset'),
                              'moving_object')
         finally:

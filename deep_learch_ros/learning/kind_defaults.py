@@ -13,7 +13,7 @@ Kept free of torch so the launch file can read it.
 """
 
 #: Settings that differ from :class:`.trainer.TrainConfig`'s defaults, by data set kind.
-KIND_SETTINGS = {'lidar': {'layers': 6}, 'moving_object': {'heading_reach': 32}}
+KIND_SETTINGS = {'lidar': {'layers': 6}, 'moving_object': {'layers': 6}}
 
 
 def kind_settings(kind: str) -> dict:
