@@ -16,7 +16,7 @@ median seconds a step over ``--repeats`` runs of ``--steps`` steps, in one proce
 one after the other, and their ratio; then the same two with the loss compiled
 (``torch.compile``, the trainer's ``compile=True``), its compile time apart.
 ``--precision bfloat16`` runs both steps' passes under the trainer's bfloat16 autocast.
-``--heading-reach 32`` gives ``conv_only`` the moving-object set's heading branch, on
+``--heading-reach 32`` gives ``conv_only`` the (experimental) heading branch, on
 moving-object scenes, its L1 term in both steps' loss.
 """
 

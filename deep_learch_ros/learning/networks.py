@@ -98,6 +98,8 @@ class CostNetwork(nn.Module):
 
     def __init__(self, floor: float, head: str = 'softplus'):
         super().__init__()
+        # The sparse branch within the body (conv_only's HeadingReach), or None.
+        self.heading = None
         if head not in ('softplus', 'exp'):
             raise ValueError(f"head must be 'softplus' or 'exp', got {head!r}")
         self.floor = float(floor)

@@ -231,10 +231,9 @@ class LearchTrainer:
         rate its training ran away after 12 to 17 LEARCH iterations on the moving-object
         set (docs/results/quality/heading_branch/).
         """
-        heading = getattr(self.net, 'heading', None)
-        if heading is None:
+        if self.net.heading is None:
             return params
-        branch = {id(p) for p in heading.parameters()}
+        branch = {id(p) for p in self.net.heading.parameters()}
         return [{'params': [p for p in params if id(p) not in branch]},
                 {'params': [p for p in params if id(p) in branch],
                  'lr': self.config.learning_rate * self.config.heading_lr_scale}]
