@@ -20,7 +20,7 @@ sys.path.insert(0, os.path.join(os.path.dirname(__file__), '..'))
 
 from common import default_out, write_report  # noqa: E402
 
-from deep_learch_ros.learning.functional_gradient import margin_maps  # noqa: E402
+from deep_learch_ros.learning.functional_gradient import MarginLoss  # noqa: E402
 from deep_learch_ros.learning.metrics import evaluate  # noqa: E402
 from deep_learch_ros.learning.trainer import predict_costs, TrainConfig  # noqa: E402
 from learning_quality import (add_run_arguments, parse_overrides,  # noqa: E402
@@ -37,7 +37,7 @@ def main(argv=None):
     args = parser.parse_args(argv)
     config = TrainConfig.for_kind(args.kind, **parse_overrides(args.set), average=args.average)
     trainer = quality_trainer(args.kind, args.scenes, args.seed, config, args.compile)
-    margins = margin_maps(trainer.val.data, *YARDSTICK_MARGIN)
+    margins = MarginLoss.of(trainer.val.data, *YARDSTICK_MARGIN)
     rows = []
     for _ in range(args.iterations):
         trainer.step()

@@ -19,7 +19,7 @@ import sys
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), '..'))
 
 from deep_learch_ros.learning.costmaps import reference_costs  # noqa: E402
-from deep_learch_ros.learning.functional_gradient import margin_maps  # noqa: E402
+from deep_learch_ros.learning.functional_gradient import MarginLoss  # noqa: E402
 from deep_learch_ros.learning.metrics import evaluate  # noqa: E402
 from deep_learch_ros.learning.trainer import TrainConfig  # noqa: E402
 from deep_learch_ros.worlds.dataset import load_dataset, split_scenes  # noqa: E402
@@ -40,7 +40,7 @@ def main(argv=None):
     for seed in (int(s) for s in args.seeds.split(',')):
         data = load_dataset(os.path.join(args.out, args.dataset, f'data_seed{seed}.npz'))
         val = data.subset(split_scenes(data.n_scenes, config.validation_fraction, seed)[1])
-        margins = margin_maps(val, config.margin_scale, config.margin_sigma)
+        margins = MarginLoss.of(val, config.margin_scale, config.margin_sigma)
         for name in names:
             m = evaluate(reference_costs(name, val), margins, val, config.cost_floor, True)
             rows[name].append([m[k] for k in METRICS])

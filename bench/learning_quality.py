@@ -43,7 +43,7 @@ sys.path.insert(0, os.path.join(os.path.dirname(__file__), '..'))
 from common import default_out, write_report  # noqa: E402
 
 from deep_learch_ros.learning.costmaps import reference_costs  # noqa: E402
-from deep_learch_ros.learning.functional_gradient import margin_maps  # noqa: E402
+from deep_learch_ros.learning.functional_gradient import MarginLoss  # noqa: E402
 from deep_learch_ros.learning.metrics import evaluate, untied_rank_ceilings  # noqa: E402
 from deep_learch_ros.learning.quality import ahead_behind_share, edge_excess  # noqa: E402
 from deep_learch_ros.learning.trainer import (LearchTrainer, predict_costs,  # noqa: E402
@@ -113,7 +113,7 @@ def rows_for(trainer, kind) -> dict:
     cfg = trainer.config
     val = trainer.val
     # One yardstick whatever the training margin: the paper's a = 1, s = 2 cells.
-    margins = margin_maps(val.data, *YARDSTICK_MARGIN)
+    margins = MarginLoss.of(val.data, *YARDSTICK_MARGIN)
     learned = trainer.costs(val.inputs)
     rows = {'learned': evaluate(learned, margins, val.data, cfg.augmented_floor, True),
             'learned (all learned)': evaluate(learned, margins, val.data,
@@ -137,7 +137,7 @@ def other_shape_rows(trainer, n_scenes, seed) -> dict:
     rows = {}
     for family in FAMILIES:
         data = other_shapes_dataset(family, n_scenes, seed)
-        margins = margin_maps(data, *YARDSTICK_MARGIN)
+        margins = MarginLoss.of(data, *YARDSTICK_MARGIN)
         floor = trainer.config.augmented_floor
         learned = predict_costs(trainer.result_network(), data.occupancy)
         rows[f'{family}: learned'] = evaluate(learned, margins, data, floor, True)

@@ -31,7 +31,7 @@ sys.path.insert(0, os.path.join(os.path.dirname(__file__), '..'))
 from deep_learch_ros.learning.augmentation import grid_symmetry, N_SYMMETRIES  # noqa: E402
 from deep_learch_ros.learning.costmaps import reference_costs  # noqa: E402
 from deep_learch_ros.learning.encoding import encode_occupancy  # noqa: E402
-from deep_learch_ros.learning.functional_gradient import margin_maps  # noqa: E402
+from deep_learch_ros.learning.functional_gradient import MarginLoss  # noqa: E402
 from deep_learch_ros.learning.metrics import evaluate  # noqa: E402
 from deep_learch_ros.learning.networks import build_network  # noqa: E402
 from deep_learch_ros.worlds.occupancy import UNKNOWN  # noqa: E402
@@ -103,7 +103,7 @@ def main(argv=None):
     args = parser.parse_args(argv)
     prices = [float(p) for p in args.prices.split(',')]
     train, val = quality_split('lidar', args.scenes, args.seed)
-    margins = margin_maps(val, *YARDSTICK_MARGIN)
+    margins = MarginLoss.of(val, *YARDSTICK_MARGIN)
     unknown = val.occupancy == UNKNOWN
     hidden = unknown & ~np.isfinite(val.true_cost)
     sensor = reference_costs('sensor', val)

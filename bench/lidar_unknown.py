@@ -25,7 +25,7 @@ import sys
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), '..'))
 
 from deep_learch_ros.learning.costmaps import reference_costs  # noqa: E402
-from deep_learch_ros.learning.functional_gradient import margin_maps  # noqa: E402
+from deep_learch_ros.learning.functional_gradient import MarginLoss  # noqa: E402
 from deep_learch_ros.learning.metrics import evaluate  # noqa: E402
 from deep_learch_ros.worlds.occupancy import OCCUPIED, UNKNOWN  # noqa: E402
 from learning_quality import quality_split, YARDSTICK_MARGIN  # noqa: E402
@@ -44,7 +44,7 @@ def main(argv=None):
     parser.add_argument('--bands', default='1.5,2.5,3.5,5')
     args = parser.parse_args(argv)
     val = quality_split('lidar', args.scenes, args.seed)[1]
-    margins = margin_maps(val, *YARDSTICK_MARGIN)
+    margins = MarginLoss.of(val, *YARDSTICK_MARGIN)
     unknown = val.occupancy == UNKNOWN
     size = val.occupancy.shape[1]
     starts = np.clip(val.demo_points[val.demo_offsets[:-1]].astype(int), 0, size - 1)

@@ -13,6 +13,14 @@ load the compiled kernels). The Ray batches are checked equal to the local
 one. The overhead of a task is the round trip of an empty task, over 200 of
 them. Medians of ``--repeats``; the machine is shared, so read the ratios.
 
+Then LEARCH's loss-augmented plans (``--demos`` a scene, so ``--plans`` / ``--demos``
+scenes; their demonstrations the local plans between random points on them):
+:func:`plan_loss_augmented` here with the margin maps already made (as a training
+run keeps them), on Ray with each task making the maps of its demonstrations from
+the scenes' cost maps and the paths, and on Ray as before 2026-12-18, every
+demonstration's augmented map made in the driver and put in the store whole. All
+three checked equal.
+
 From them, the planning of one LEARCH iteration of 100,000 scenes x 20
 demonstrations (2 million plans) at this map size on 16 and 64 cores: plans
 times the one-core time a plan, over the cores, over the measured parallel
@@ -28,6 +36,8 @@ sys.path.insert(0, os.path.join(os.path.dirname(__file__), '..'))
 
 from common import default_out, median_seconds, write_report  # noqa: E402
 
+from deep_learch_ros.learning.functional_gradient import (augmented_costs,  # noqa: E402
+                                                          MarginLoss, plan_loss_augmented)
 from deep_learch_ros.planning import plan_many  # noqa: E402
 import numba  # noqa: E402
 import numpy as np  # noqa: E402
@@ -42,6 +52,47 @@ def problems(size: int, n: int, seed: int):
     return costs, starts, goals
 
 
+def augmented_problems(size: int, n: int, demos: int, seed: int) -> tuple:
+    """
+    Return :func:`plan_loss_augmented`'s arguments for ``n`` demonstrations, ``demos`` a scene.
+
+    (costs [n / demos, size, size], margins, demo_scene [n], floor): the
+    demonstrations are the plans on those costs between random points, the margin the
+    paper's (a = 1, s = 2 cells).
+    """
+    rng = np.random.default_rng(seed + 1)
+    costs = rng.uniform(1.0, 10.0, (n // demos, size, size))
+    demo_scene = np.repeat(np.arange(n // demos), demos)
+    paths = plan_many(costs, rng.uniform(0, size, (len(demo_scene), 2)),
+                      rng.uniform(0, size, (len(demo_scene), 2)), demo_scene)
+    return (costs, MarginLoss(paths.points, paths.offsets, (size, size), 1.0, 2.0),
+            demo_scene, 0.05)
+
+
+def augmented_on_ray(planner, workers: int, augmented: tuple, expected, repeats: int) -> list:
+    """Time the loss-augmented batch on ``planner``: maps made in the tasks, maps sent."""
+    costs, margins, demo_scene, floor = augmented
+    starts = margins.points[margins.offsets[:-1]]
+    goals = margins.points[margins.offsets[1:] - 1]
+    remote = MarginLoss(margins.points, margins.offsets, margins.shape, margins.scale,
+                        margins.sigma)          # the paths alone: no maps made here
+
+    def in_tasks():
+        return plan_loss_augmented(costs, remote, demo_scene, floor, planner)
+
+    def sent():
+        return planner(augmented_costs(costs, margins.maps, demo_scene, floor), starts, goals)
+
+    rows = []
+    for name, run in (('maps made in the tasks', in_tasks), ('augmented maps sent', sent)):
+        batch = run()
+        for field in ('points', 'offsets', 'costs', 'values', 'status'):
+            assert getattr(batch, field).tobytes() == getattr(expected, field).tobytes(), field
+        rows.append({'planner': f'ray, {workers} workers, {name}', 'workers': workers,
+                     'seconds': median_seconds(run, repeats)})
+    return rows
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
     parser.add_argument('--size', type=int, default=128)
@@ -49,6 +100,8 @@ def main(argv=None):
     parser.add_argument('--workers', default='1,2')
     parser.add_argument('--repeats', type=int, default=3)
     parser.add_argument('--seed', type=int, default=0)
+    parser.add_argument('--demos', type=int, default=20,
+                        help='demonstrations a scene in the loss-augmented batch')
     parser.add_argument('--out', default=default_out('scale'))
     args = parser.parse_args(argv)
     costs, starts, goals = problems(args.size, args.plans, args.seed)
@@ -61,6 +114,11 @@ def main(argv=None):
     all_cores = median_seconds(lambda: plan_many(costs, starts, goals), args.repeats)
     rows = [{'planner': 'local, 1 thread', 'workers': 1, 'seconds': one_thread},
             {'planner': f'local, {cores} threads', 'workers': cores, 'seconds': all_cores}]
+    augmented = augmented_problems(args.size, args.plans, args.demos, args.seed)
+    aug_expected = plan_loss_augmented(*augmented)       # makes the margin maps once
+    aug_rows = [{'planner': f'local, {cores} threads, maps kept', 'workers': cores,
+                 'seconds': median_seconds(lambda: plan_loss_augmented(*augmented),
+                                           args.repeats)}]
 
     from deep_learch_ros.planning.ray_planner import RayPlanner
     overhead = None
@@ -83,6 +141,7 @@ def main(argv=None):
                      'seconds': seconds, 'start_seconds': started,
                      'warm_up_seconds': warm_up, 'task_overhead_ms': overhead * 1e3,
                      'tasks': -(-args.plans // planner.chunk_size(args.plans))})
+        aug_rows += augmented_on_ray(planner, workers, augmented, aug_expected, args.repeats)
         planner.ray.shutdown()
     for row in rows:
         row['plans_per_second'] = args.plans / row['seconds']
@@ -94,6 +153,13 @@ def main(argv=None):
               + (f', start {row["start_seconds"]:.1f} s, warm-up {row["warm_up_seconds"]:.1f}'
                  f' s, {row["task_overhead_ms"]:.2f} ms a task' if 'start_seconds' in row
                  else ''), flush=True)
+
+    print(f'loss-augmented, {args.plans // args.demos} scenes x {args.demos} demonstrations:')
+    for row in aug_rows:
+        row['plans_per_second'] = args.plans / row['seconds']
+        row['over_local'] = aug_rows[0]['seconds'] / row['seconds']
+        print(f'{row["planner"]:>40}: {row["plans_per_second"]:8.1f} plans/s, '
+              f'{row["over_local"]:.2f}x the local batch', flush=True)
 
     per_plan = one_thread / args.plans
     ray_rows = [r for r in rows if r['planner'].startswith('ray')]
@@ -107,6 +173,7 @@ def main(argv=None):
               f'{args.size} on {c} cores: planning {projection[c] / 60:.1f} min '
               f'({per_plan * 1e3:.2f} ms a plan on one core, efficiency {efficiency:.2f})')
     write_report(args.out, {'size': args.size, 'plans': args.plans, 'rows': rows,
+                            'demos_per_scene': args.demos, 'loss_augmented_rows': aug_rows,
                             'seconds_per_plan_one_core': per_plan,
                             'projected_iteration_planning_seconds': projection})
 

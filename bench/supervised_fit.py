@@ -29,7 +29,7 @@ from deep_learch_ros.learning.augmentation import grid_symmetry, N_SYMMETRIES  #
 from deep_learch_ros.learning.config import TrainConfig  # noqa: E402
 from deep_learch_ros.learning.costmaps import reference_costs  # noqa: E402
 from deep_learch_ros.learning.encoding import encode_occupancy  # noqa: E402
-from deep_learch_ros.learning.functional_gradient import margin_maps  # noqa: E402
+from deep_learch_ros.learning.functional_gradient import MarginLoss  # noqa: E402
 from deep_learch_ros.learning.metrics import evaluate  # noqa: E402
 from deep_learch_ros.learning.quality import ahead_behind_share  # noqa: E402
 from deep_learch_ros.learning.trainer import network_for  # noqa: E402
@@ -82,7 +82,7 @@ def main(argv=None):
     parser.add_argument('--nets', default='conv_only:4,conv_only:6,conv_only:8,conv_only:10')
     args = parser.parse_args(argv)
     train, val = quality_split(args.kind, args.scenes, args.seed)
-    margins = margin_maps(val, *YARDSTICK_MARGIN)
+    margins = MarginLoss.of(val, *YARDSTICK_MARGIN)
     print(f'{args.kind}: {train.n_scenes} training, {val.n_scenes} held-out scenes, '
           f'{args.steps} steps of 32 scenes')
     print('| cost | held-out fit (MSE of log-cost) | rank corr. | true-cost ratio | success '

@@ -263,7 +263,7 @@ def _training_figures(runs, dataset, out, device):
 def cmd_evaluate(args) -> int:
     """Print a checkpoint's held-out metrics as a table and JSON."""
     from .learning.checkpoint import CheckpointError, load_checkpoint
-    from .learning.functional_gradient import margin_maps
+    from .learning.functional_gradient import MarginLoss
     from .learning.metrics import evaluate
     from .learning.trainer import held_out_costs
     dataset = _load_dataset(args.data)
@@ -272,7 +272,7 @@ def cmd_evaluate(args) -> int:
         costs, held_out, config = held_out_costs(state, dataset, args.device, args.scenes)
     except CheckpointError as exc:
         raise CommandError(str(exc))
-    margins = margin_maps(held_out, config.margin_scale, config.margin_sigma)
+    margins = MarginLoss.of(held_out, config.margin_scale, config.margin_sigma)
     metrics = evaluate(costs, margins, held_out, config.augmented_floor, config.lethal_occupied)
     metrics.update({'scenes': held_out.n_scenes, 'demonstrations': held_out.n_demos,
                     'iteration': int(state['iteration']), 'model': config.model})

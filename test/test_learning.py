@@ -11,16 +11,21 @@ import time
 from deep_learch_ros.install_paths import program
 from deep_learch_ros.learning.checkpoint import (CheckpointError, load_checkpoint,
                                                  save_checkpoint)
-from deep_learch_ros.learning.costmaps import reference_costs
-from deep_learch_ros.learning.functional_gradient import (margin_map, margin_maps,
-                                                          occupied_targets, regression_targets)
+from deep_learch_ros.learning.costmaps import planning_costs, reference_costs
+from deep_learch_ros.learning.functional_gradient import (_plan_augmented_chunk, margin_map,
+                                                          MarginLoss, occupied_targets,
+                                                          plan_loss_augmented,
+                                                          regression_targets, squared_distances,
+                                                          TASK_MAPS)
 from deep_learch_ros.learning.metrics import evaluate, path_distances, rank_correlation
 from deep_learch_ros.learning.networks import (build_network, cone_masks, correlate_fft,
                                                GridSizeError, NETWORKS, replicate_pad)
 from deep_learch_ros.learning.trainer import (add_penalty_gradients, bfloat16_is_emulated,
                                               LearchTrainer, network_from_checkpoint,
                                               resolve_device, TrainConfig)
+from deep_learch_ros.planning import plan_many
 from deep_learch_ros.worlds import DemoParams, generate_dataset, save_dataset
+from deep_learch_ros.worlds.dataset import stream_dataset
 from deep_learch_ros.worlds.generate import params_with
 from deep_learch_ros.worlds.occupancy import OCCUPIED
 import numpy as np
@@ -97,6 +102,67 @@ def test_margin_is_zero_on_the_demonstration_and_grows_away():
     assert (margin[4] == 0).all()
     d = np.abs(np.arange(10) - 4.0)
     np.testing.assert_allclose(margin[:, 0], 1 - np.exp(-d ** 2 / 8), rtol=1e-6)
+
+
+def test_margin_loss_maps_chunks_and_cache_are_each_demonstrations_margin_map():
+    data = generate_dataset('fully_observable', 6, 3, params_with(16), DemoParams(per_scene=5))
+    shape = data.occupancy.shape[1:]
+    expected = np.stack([margin_map(data.demo(d), shape, 0.7, 1.5) for d in range(data.n_demos)])
+    cache = {}
+    keys = [('demo', d) for d in range(data.n_demos)]
+    margins = MarginLoss.of(data, 0.7, 1.5, keys, cache)
+    assert len(margins) == data.n_demos == 30 and not cache     # nothing made until asked
+    assert margins.maps.tobytes() == expected.tobytes() and len(cache) == 30
+    for lo, hi in ((0, 1), (7, 19), (29, 30)):
+        assert margins.chunk(lo, hi).maps.tobytes() == expected[lo:hi].tobytes()
+    cache[keys[3]] = np.full(shape, 9.0, np.float32)            # a kept map is used as kept
+    assert (MarginLoss.of(data, 0.7, 1.5, keys, cache).maps[3] == 9.0).all()
+
+
+def test_a_growing_stream_makes_each_margin_map_once_and_forgets_dropped_ones():
+    data = generate_dataset('fully_observable', 12, 4, params_with(16), DemoParams(per_scene=3))
+    scenes = [[data.demo(d) for d in np.flatnonzero(data.demo_scene == s)]
+              for s in range(data.n_scenes)]
+
+    def stream(rows):
+        return stream_dataset(data.occupancy[rows], [scenes[i] for i in rows], rows)
+
+    trainer = LearchTrainer(stream(np.arange(8)), TrainConfig(model='conv_only', width=4,
+                                                              inner_steps=2, seed=0))
+    trainer.step()
+    cache = trainer._margin_cache
+    assert len(cache) == 24         # every demonstration's map, made by the step's plans
+    kept = {key: cache[key] for key in trainer.train.cache_keys[:3]}
+    trainer.set_data(stream(np.arange(3, 12)))          # 3 scenes dropped, 4 new
+    trainer.step()
+    assert set(cache) == set(trainer.train.cache_keys + trainer.val.cache_keys)
+    assert len(cache) == 27
+    for key, margin in kept.items():                    # still there: the same array
+        if key in cache:
+            assert cache[key] is margin
+    for d, key in enumerate(trainer.train.cache_keys):
+        assert np.array_equal(cache[key], margin_map(trainer.train.data.demo(d), (16, 16),
+                                                     0.1, 2.0))
+
+
+def test_loss_augmented_plans_made_a_few_maps_at_a_time_are_the_batch_plans():
+    """A Ray task's body, run here: its maps in slices of TASK_MAPS, the same plans."""
+    data = generate_dataset('fully_observable', 8, 5, params_with(16),
+                            DemoParams(per_scene=TASK_MAPS // 4 + 3))
+    assert data.n_demos > 2 * TASK_MAPS
+    costs = planning_costs(np.random.default_rng(0).uniform(1, 5, data.occupancy.shape),
+                           data.occupancy, True)
+    margins = MarginLoss.of(data, 1.0, 2.0)
+    whole = plan_loss_augmented(costs, margins, data.demo_scene, 0.05)
+    aug = np.maximum(costs[data.demo_scene] - margins.maps, 0.05)
+    starts = data.demo_points[data.demo_offsets[:-1]]
+    goals = data.demo_points[data.demo_offsets[1:] - 1]
+    direct = plan_many(aug, starts, goals)
+    sliced = _plan_augmented_chunk(costs, MarginLoss.of(data, 1.0, 2.0), data.demo_scene,
+                                   starts, goals, 0.05)
+    for name in ('points', 'offsets', 'costs', 'values', 'status'):
+        assert getattr(whole, name).tobytes() == getattr(direct, name).tobytes(), name
+        assert getattr(sliced, name).tobytes() == getattr(direct, name).tobytes(), name
 
 
 def test_projection_lowers_the_masked_loss_and_the_proximal_term_holds_weights():
@@ -309,7 +375,7 @@ def test_learning_reaches_a_rank_and_ratio_that_a_constant_cost_does_not():
     data = generate_dataset('fully_observable', 64, 7, params_with(32), DemoParams(per_scene=10))
     trainer = LearchTrainer(data, TrainConfig(width=8, inner_steps=100, seed=0))
     val = trainer.val
-    margins = margin_maps(val.data, 1.0, 2.0)
+    margins = MarginLoss.of(val.data, 1.0, 2.0)
     constant = evaluate(reference_costs('constant', val.data), margins, val.data, 0.05)
     before = evaluate(trainer.costs(val.inputs), margins, val.data, 0.05)
     trainer.run(4)
@@ -333,7 +399,7 @@ def test_without_occupied_targets_lethal_training_leaves_obstacles_unpriced():
                                               occupied_above=0.0))
     trainer.run(4)
     val = trainer.val
-    margins = margin_maps(val.data, 1.0, 2.0)
+    margins = MarginLoss.of(val.data, 1.0, 2.0)
     everywhere = evaluate(trainer.costs(val.inputs), margins, val.data, 0.05, False)
     assert everywhere['success_rate'] < 0.9
 
@@ -574,9 +640,9 @@ def test_a_run_takes_new_optimisation_settings_but_never_a_new_network(tmp_path)
     with pytest.raises(ValueError, match='model'):
         trainer.set_config(replace(config, model='conv_deconv'))
     # A new margin remakes the margin maps: 0 on the path, up to a = 0.5 (was 0.1) away.
-    assert trainer.train.margins.max() <= 0.1 + 1e-6
+    assert trainer.train.margins.maps.max() <= 0.1 + 1e-6
     trainer.set_config(replace(config, margin_scale=0.5, margin_sigma=1.0))
-    for margins in (trainer.train.margins, trainer.val.margins):
+    for margins in (trainer.train.margins.maps, trainer.val.margins.maps):
         assert margins.min(axis=(1, 2)).max() == 0.0
         assert 0.45 < margins.max() <= 0.5 + 1e-6
     trainer.run(2)
@@ -851,3 +917,18 @@ def test_training_flags_are_the_config_fields_and_paper_settings_start_from_the_
     help_text = parser._subparsers._group_actions[0].choices['train'].format_help()
     for f in fields(TrainConfig):
         assert '--' + f.name.replace('_', '-') in help_text
+
+
+def test_squared_distances_are_scipys_euclidean_distance_transform_bit_for_bit():
+    from scipy.ndimage import distance_transform_edt
+    rng = np.random.default_rng(3)
+    for _ in range(600):
+        h, w = rng.integers(1, 36, 2)
+        feature = rng.random((h, w)) < rng.choice([0.003, 0.03, 0.3, 0.7])
+        feature[rng.integers(h), rng.integers(w)] = True
+        d = np.sqrt(squared_distances(feature).astype(np.float64))
+        assert d.tobytes() == distance_transform_edt(~feature).tobytes(), (h, w)
+    one = np.zeros((5, 7), bool)
+    one[1, 5] = True                            # a closed form: one feature
+    yy, xx = np.mgrid[:5, :7]
+    assert (squared_distances(one) == (yy - 1) ** 2 + (xx - 5) ** 2).all()

@@ -4,7 +4,7 @@ import itertools
 
 from deep_learch_ros.learning.augmentation import grid_symmetry, N_SYMMETRIES
 from deep_learch_ros.learning.costmaps import reference_costs
-from deep_learch_ros.learning.functional_gradient import margin_maps, regression_targets
+from deep_learch_ros.learning.functional_gradient import MarginLoss, regression_targets
 from deep_learch_ros.learning.metrics import (evaluate, rank_correlation, untied_rank_ceiling,
                                               untied_rank_ceilings)
 from deep_learch_ros.learning.trainer import LearchTrainer, TrainConfig
@@ -80,7 +80,7 @@ def test_no_plan_on_a_learned_cost_enters_an_occupied_cell(kind):
 
 def test_the_scaled_loss_is_blind_to_the_cost_scale_and_the_paper_loss_is_not():
     data = small(n=6)
-    margins = margin_maps(data, 1.0, 2.0)
+    margins = MarginLoss.of(data, 1.0, 2.0)
     rng = np.random.default_rng(4)
     costs = rng.uniform(0.5, 3.0, data.true_cost.shape)
     one = evaluate(costs, margins, data, 0.05)
@@ -93,7 +93,7 @@ def test_the_scaled_loss_is_blind_to_the_cost_scale_and_the_paper_loss_is_not():
 
 def test_reference_rows_are_what_a_direct_computation_gives():
     data = small(n=8)
-    margins = margin_maps(data, 1.0, 2.0)
+    margins = MarginLoss.of(data, 1.0, 2.0)
     true = evaluate(reference_costs('true', data), margins, data, 0.05)
     # The demonstrations are the planner's own paths on the truth.
     assert true['cost_ratio'] == pytest.approx(1.0, abs=1e-12)

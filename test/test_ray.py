@@ -5,6 +5,8 @@ import signal
 import threading
 import time
 
+from deep_learch_ros.learning.costmaps import planning_costs
+from deep_learch_ros.learning.functional_gradient import MarginLoss, plan_loss_augmented
 from deep_learch_ros.learning.trainer import LearchTrainer, TrainConfig
 from deep_learch_ros.planning import plan_many, PointInObstacleError
 from deep_learch_ros.planning.ray_planner import check_address, RayPlanner
@@ -87,6 +89,36 @@ def test_bad_problems_raise_here_as_plan_many_raises(ray_planner):
             check_address(bad)
 
 
+class _ShippedShapes(RayPlanner):
+    """A RayPlanner that notes the shape of what each call puts in the object store."""
+
+    def __init__(self, planner):
+        self.__dict__.update(planner.__dict__)
+        self.shipped = []
+
+    def map_chunks(self, body, shared, chunks, progress=None):
+        self.shipped.append(shared.shape)
+        return super().map_chunks(body, shared, chunks, progress)
+
+
+def test_loss_augmented_plans_ship_the_scenes_maps_and_are_the_local_plans(ray_planner):
+    data = generate_dataset('fully_observable', 10, 3, demo_params=DemoParams(per_scene=6))
+    costs = planning_costs(np.random.default_rng(1).uniform(1, 5, data.occupancy.shape),
+                           data.occupancy, True)
+    margins = MarginLoss.of(data, 1.0, 2.0)
+    local = plan_loss_augmented(costs, margins, data.demo_scene, 0.05)
+    spy = _ShippedShapes(ray_planner)
+    remote = plan_loss_augmented(costs, MarginLoss.of(data, 1.0, 2.0), data.demo_scene, 0.05,
+                                 spy)
+    assert_same_batch(local, remote)
+    assert spy.shipped == [costs.shape]         # N maps, not one a demonstration (D = 60)
+    blocked = costs.copy()
+    x, y = data.demo_points[0].astype(int)          # every cell round the first start
+    blocked[data.demo_scene[0], max(y - 1, 0):y + 2, max(x - 1, 0):x + 2] = np.inf
+    with pytest.raises(PointInObstacleError, match='start .* lies in an obstacle'):
+        plan_loss_augmented(blocked, margins, data.demo_scene, 0.05, spy)
+
+
 def _trainers(planner):
     data = generate_dataset('fully_observable', 40, 11, demo_params=DemoParams(per_scene=8))
     config = TrainConfig(model='conv_only', width=4, inner_steps=3, seed=4)
@@ -135,7 +167,7 @@ def test_a_worker_killed_mid_iteration_is_replaced_and_the_iteration_unchanged(r
     def kill_one_busy_worker():
         deadline = time.monotonic() + 60
         while not killed and time.monotonic() < deadline:
-            for pid in _worker_pids('ray::_plan_chunk'):
+            for pid in _worker_pids('ray::_run_chunk'):
                 os.kill(pid, signal.SIGKILL)
                 killed.append(pid)
                 break

@@ -11,14 +11,84 @@ difference). The data set D of eq. 5 is every cell some path touched.
 
 Plans made with the occupied cells lethal never enter one, so that gradient never
 prices a known obstacle; :func:`occupied_targets` adds the cells that need it.
+
+The loss-augmented plans (:func:`plan_loss_augmented`) are made on one map per
+demonstration, ``max(c - l_d, floor)``: D maps where the scenes have N (20 times
+as many on the data sets here). Planned here, the margin maps l_d are made once and
+kept (:class:`MarginLoss`); planned on Ray, the tasks get the N cost maps and the
+paths, and make the maps of their own demonstrations, so that nothing of size
+D x H x W is made in the driver or sent.
 """
 
+import numba
 import numpy as np
-from scipy.ndimage import distance_transform_edt
 
-from ..planning import cell_lengths
+from ..planning import cell_lengths, plan_many
+from ..planning.field_dstar import BatchPlan, concatenate_plans, plan_validated
+from ..planning.field_dstar import validate_problems
 from ..planning.geometry import signed_cell_lengths
+from ..planning.ray_planner import RayPlanner
 from ..worlds.occupancy import OCCUPIED
+
+#: Demonstrations whose augmented maps a Ray task holds at once (8 MB at 64x64).
+TASK_MAPS = 256
+
+
+@numba.njit(cache=True, nogil=True)
+def squared_distances(feature: np.ndarray) -> np.ndarray:
+    """
+    Return the squared Euclidean distance [H, W] int64 of each cell to the nearest True cell.
+
+    ``feature`` bool [H, W], at least one True (else every distance is (H + W)^2).
+    Exact, in two passes (Felzenszwalb and Huttenlocher's distance transform):
+    down each column, the distance g to the nearest feature in that column (two
+    sweeps); then along each row, ``min over x' of (x - x')^2 + g(x')^2``, the lower
+    envelope of one parabola per column that has a feature, found left to right.
+    ``sqrt`` of it is scipy's ``distance_transform_edt(~feature)``, bit for bit, at
+    a third of its time.
+    """
+    h, w = feature.shape
+    g = np.empty((h, w), np.int64)          # -1: no feature in the column
+    for x in range(w):
+        last = -1
+        for y in range(h):
+            if feature[y, x]:
+                last = y
+            g[y, x] = y - last if last >= 0 else -1
+        last = -1
+        for y in range(h - 1, -1, -1):
+            if feature[y, x]:
+                last = y
+            if last >= 0 and (g[y, x] < 0 or last - y < g[y, x]):
+                g[y, x] = last - y
+    out = np.full((h, w), (h + w) ** 2, np.int64)
+    apex = np.empty(w, np.int64)            # the envelope's parabolas, left to right
+    start = np.empty(w, np.float64)         # where each begins to be the lowest
+    for y in range(h):
+        k = -1
+        for q in range(w):
+            if g[y, q] < 0:
+                continue
+            height = g[y, q] ** 2 + q * q
+            while k >= 0:               # drop the parabolas q lies below from their start on
+                p = apex[k]
+                cross = (height - g[y, p] ** 2 - p * p) / (2.0 * (q - p))
+                if cross > start[k]:
+                    break
+                k -= 1
+            k += 1
+            apex[k] = q
+            if k == 0:
+                start[k] = -np.inf
+            else:
+                p = apex[k - 1]
+                start[k] = (height - g[y, p] ** 2 - p * p) / (2.0 * (q - p))
+        j = 0
+        for x in range(w if k >= 0 else 0):
+            while j < k and start[j + 1] < x:
+                j += 1
+            out[y, x] = (x - apex[j]) ** 2 + g[y, apex[j]] ** 2
+    return out
 
 
 def margin_map(path: np.ndarray, shape, scale: float, sigma: float) -> np.ndarray:
@@ -29,23 +99,110 @@ def margin_map(path: np.ndarray, shape, scale: float, sigma: float) -> np.ndarra
     cells from x to the nearest cell the demonstration passes through.
     """
     on_path = cell_lengths(path, shape) > 0
-    d = distance_transform_edt(~on_path)
+    d = np.sqrt(squared_distances(on_path).astype(np.float64))
     return (scale * (1.0 - np.exp(-d ** 2 / (2.0 * sigma ** 2)))).astype(np.float32)
 
 
-def margin_maps(dataset, scale: float, sigma: float) -> np.ndarray:
-    """Return the margin loss maps [D, H, W] of every demonstration of ``dataset``."""
-    shape = dataset.occupancy.shape[1:]
-    if dataset.n_demos == 0:
-        return np.empty((0, *shape), dtype=np.float32)
-    return np.stack([margin_map(dataset.demo(d), shape, scale, sigma)
-                     for d in range(dataset.n_demos)])
+class MarginLoss:
+    """
+    The margin losses of D demonstrations on maps of one shape (:func:`margin_map`).
+
+    ``points`` [P, 2] and ``offsets`` [D + 1]: the paths, demonstration d being
+    ``points[offsets[d]:offsets[d + 1]]``; ``shape`` (H, W). :attr:`maps` [D, H, W]
+    float32 are made on first use and kept; with ``cache`` (a dict) and ``keys``
+    (one hashable a demonstration), each map is looked up there first and stored
+    there once made.
+    """
+
+    def __init__(self, points: np.ndarray, offsets: np.ndarray, shape, scale: float,
+                 sigma: float, keys=None, cache=None):
+        self.points = np.asarray(points, dtype=np.float64)
+        self.offsets = np.asarray(offsets, dtype=np.int64)
+        self.shape = tuple(shape)
+        self.scale, self.sigma = float(scale), float(sigma)
+        self.keys, self.cache = keys, cache
+        self._maps = None
+
+    @classmethod
+    def of(cls, dataset, scale: float, sigma: float, keys=None, cache=None) -> 'MarginLoss':
+        """Return the margin loss of every demonstration of ``dataset``."""
+        return cls(dataset.demo_points, dataset.demo_offsets, dataset.occupancy.shape[1:],
+                   scale, sigma, keys, cache)
+
+    def __len__(self) -> int:
+        return len(self.offsets) - 1
+
+    def path(self, d: int) -> np.ndarray:
+        """Return demonstration ``d``'s points [n, 2]."""
+        return self.points[self.offsets[d]:self.offsets[d + 1]]
+
+    def chunk(self, lo: int, hi: int) -> 'MarginLoss':
+        """Return the margin loss of demonstrations ``lo`` to ``hi`` (no cache)."""
+        offsets = self.offsets[lo:hi + 1]
+        return MarginLoss(self.points[offsets[0]:offsets[-1]], offsets - offsets[0],
+                          self.shape, self.scale, self.sigma)
+
+    @property
+    def maps(self) -> np.ndarray:
+        """Return the margin maps [D, H, W] float32 (made on first use, then kept)."""
+        if self._maps is None:
+            maps = []
+            for d in range(len(self)):
+                key = None if self.cache is None else self.keys[d]
+                margin = None if key is None else self.cache.get(key)
+                if margin is None:
+                    margin = margin_map(self.path(d), self.shape, self.scale, self.sigma)
+                    if key is not None:
+                        self.cache[key] = margin
+                maps.append(margin)
+            self._maps = (np.stack(maps) if maps
+                          else np.empty((0, *self.shape), dtype=np.float32))
+        return self._maps
 
 
 def augmented_costs(costs: np.ndarray, margins: np.ndarray, demo_scene: np.ndarray,
                     floor: float) -> np.ndarray:
     """Return loss-augmented costs [D, H, W]: ``max(c[scene] - l_d, floor)`` per demonstration."""
     return np.maximum(costs[demo_scene] - margins, floor)
+
+
+def plan_loss_augmented(costs: np.ndarray, margins: MarginLoss, demo_scene: np.ndarray,
+                        floor: float, planner=plan_many) -> BatchPlan:
+    """
+    Return the loss-augmented plans of eq. 2, one a demonstration.
+
+    Plan d goes from demonstration d's first point to its last on
+    :func:`augmented_costs`, ``max(costs[demo_scene[d]] - l_d, floor)``.
+    ``costs`` [N, H, W] the scenes' costs as planned on (lethal cells ``inf``);
+    ``margins`` the demonstrations' :class:`MarginLoss`; ``planner``
+    :func:`plan_many` or one of its signature. On a
+    :class:`~deep_learch_ros.planning.ray_planner.RayPlanner` the tasks make
+    the augmented maps of their own demonstrations from the N cost maps and the
+    paths: the same plans, bit for bit.
+    """
+    starts = margins.points[margins.offsets[:-1]]
+    goals = margins.points[margins.offsets[1:] - 1]
+    if not isinstance(planner, RayPlanner) or not len(margins):
+        return planner(augmented_costs(costs, margins.maps, demo_scene, floor), starts, goals)
+    # Checked here against the scenes' maps: augmenting keeps each cell finite or not
+    # and positive (floor > 0), so the errors are plan_many's on the augmented maps.
+    costs, starts, goals, demo_scene = validate_problems(costs, starts, goals, demo_scene)
+    size = planner.chunk_size(len(margins))
+    chunks = [(margins.chunk(lo, lo + size), demo_scene[lo:lo + size],
+               starts[lo:lo + size], goals[lo:lo + size], floor)
+              for lo in range(0, len(margins), size)]
+    return concatenate_plans(planner.map_chunks(_plan_augmented_chunk, costs, chunks))
+
+
+def _plan_augmented_chunk(costs: np.ndarray, margins: MarginLoss, demo_scene: np.ndarray,
+                          starts: np.ndarray, goals: np.ndarray, floor: float) -> BatchPlan:
+    """Plan checked loss-augmented problems, their maps made :data:`TASK_MAPS` at a time."""
+    parts = []
+    for lo in range(0, len(margins), TASK_MAPS):
+        hi = min(lo + TASK_MAPS, len(margins))
+        aug = augmented_costs(costs, margins.chunk(lo, hi).maps, demo_scene[lo:hi], floor)
+        parts.append(plan_validated(aug, starts[lo:hi], goals[lo:hi], np.arange(hi - lo)))
+    return concatenate_plans(parts)
 
 
 def regression_targets(costs: np.ndarray, demo_points, demo_offsets, plan_points,

@@ -3,7 +3,7 @@
 import numpy as np
 
 from .costmaps import planning_costs
-from .functional_gradient import augmented_costs
+from .functional_gradient import plan_loss_augmented
 from ..planning import plan_many
 from ..planning.field_dstar import OK
 from ..planning.geometry import path_costs
@@ -93,13 +93,12 @@ def learch_losses(costs, margins, dataset, floor, planner=plan_many):
     ``loss_d = C(demo_d) - min_xi (C(xi) - L_d(xi))`` on the costs [N, H, W]
     of ``dataset``'s scenes (as planned on: lethal cells ``inf``), the min
     found by Field D* on the loss-augmented cost ``max(c - l_d, floor)``
-    (``planner``: :func:`plan_many` or one with its signature, e.g. a
+    (:func:`~.functional_gradient.plan_loss_augmented`; ``margins`` the
+    demonstrations' :class:`~.functional_gradient.MarginLoss`, ``planner``
+    :func:`plan_many` or one with its signature, e.g. a
     :class:`~deep_learch_ros.planning.ray_planner.RayPlanner`).
     """
-    aug = augmented_costs(costs, margins, dataset.demo_scene, floor)
-    starts = dataset.demo_points[dataset.demo_offsets[:-1]]
-    goals = dataset.demo_points[dataset.demo_offsets[1:] - 1]
-    batch = planner(aug, starts, goals)
+    batch = plan_loss_augmented(costs, margins, dataset.demo_scene, floor, planner)
     demo_cost = path_costs(costs, dataset.demo_points, dataset.demo_offsets, dataset.demo_scene)
     return demo_cost - batch.costs, batch
 

@@ -35,7 +35,7 @@ from .checkpoint import CheckpointError
 from .config import LATER_SETTINGS, NETWORK_SETTINGS, TrainConfig
 from .costmaps import planning_costs
 from .encoding import CHANNELS, encode_occupancy
-from .functional_gradient import (augmented_costs, margin_map, occupied_targets,
+from .functional_gradient import (MarginLoss, occupied_targets, plan_loss_augmented,
                                   regression_targets)
 from .metrics import demo_lengths, evaluate
 from .networks import build_network, network_padding
@@ -102,22 +102,11 @@ class _Split:
     def __init__(self, dataset, config, device, margin_cache=None):
         self.data = dataset
         self.inputs = torch.from_numpy(encode_occupancy(dataset.occupancy)).to(device)
-        shape = dataset.occupancy.shape[1:]
-        maps = []
-        self.cache_keys = []
-        for d in range(dataset.n_demos):
-            path = dataset.demo(d)
-            key = (int(dataset.scene_ids[dataset.demo_scene[d]]), path.tobytes())
-            self.cache_keys.append(key)
-            margin = None if margin_cache is None else margin_cache.get(key)
-            if margin is None:
-                margin = margin_map(path, shape, config.margin_scale, config.margin_sigma)
-                if margin_cache is not None:
-                    margin_cache[key] = margin
-            maps.append(margin)
-        self.margins = np.stack(maps) if maps else np.empty((0, *shape))
-        self.starts = dataset.demo_points[dataset.demo_offsets[:-1]]
-        self.goals = dataset.demo_points[dataset.demo_offsets[1:] - 1]
+        self.cache_keys = [(int(dataset.scene_ids[dataset.demo_scene[d]]),
+                            dataset.demo(d).tobytes()) for d in range(dataset.n_demos)]
+        # The maps are made when first planned on here (never, planning on Ray).
+        self.margins = MarginLoss.of(dataset, config.margin_scale, config.margin_sigma,
+                                     self.cache_keys, margin_cache)
         self.lengths = demo_lengths(dataset.demo_points, dataset.demo_offsets)
 
 
@@ -174,8 +163,8 @@ class LearchTrainer:
         self.train = _Split(train, self.config, self.device, cache)
         self.val = _Split(val, self.config, self.device, cache)
         if cache is not None:       # forget the demonstrations no longer in the data
-            self._margin_cache = {k: cache[k] for k in self.train.cache_keys
-                                  + self.val.cache_keys}
+            for key in set(cache) - set(self.train.cache_keys + self.val.cache_keys):
+                del cache[key]
 
     def set_config(self, config: 'TrainConfig') -> None:
         """
@@ -315,8 +304,8 @@ class LearchTrainer:
             # The loss-augmented plans of the network being trained (not of an average).
             learned = predict_costs(self.net, self.train.inputs)
         costs = planning_costs(learned, data.occupancy, cfg.lethal_occupied)
-        aug = augmented_costs(costs, self.train.margins, data.demo_scene, cfg.augmented_floor)
-        return costs, self.planner(aug, self.train.starts, self.train.goals)
+        return costs, plan_loss_augmented(costs, self.train.margins, data.demo_scene,
+                                          cfg.augmented_floor, self.planner)
 
     def step(self) -> dict:
         """Run one LEARCH iteration, then evaluate on the validation scenes; return the row."""

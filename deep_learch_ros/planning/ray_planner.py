@@ -8,7 +8,10 @@ into the object store once a call (``ray.put``: one copy, shared by the tasks of
 a node), chunks of problems run as Ray tasks of one CPU each (numba on one
 thread), and the chunks come back in order (:func:`~.field_dstar.concatenate_plans`).
 Each problem is planned alone by the same code, so where it runs changes nothing.
-A task whose worker dies is run again (``max_retries``).
+A task whose worker dies is run again (``max_retries``). :meth:`RayPlanner.map_chunks`
+runs any such body: LEARCH's loss-augmented plans send the scenes' cost maps and
+the demonstrations' paths, and each task makes its own margin maps
+(:func:`~deep_learch_ros.learning.functional_gradient.plan_loss_augmented`).
 
 Ray is imported only when a planner is made (``--ray`` on the command line,
 ``ray_address`` on the learner); without it nothing of Ray is loaded.
@@ -29,8 +32,6 @@ says otherwise.
 import math
 import os
 import socket
-
-import numpy as np
 
 from .field_dstar import BatchPlan, concatenate_plans, plan_validated, validate_problems
 
@@ -109,12 +110,11 @@ def _use_token_if_there_is_one() -> None:
     maybe_enable_token_auth_if_token_available(warn_if_disabled=False)
 
 
-def _plan_chunk(costs: np.ndarray, starts: np.ndarray, goals: np.ndarray,
-                map_index: np.ndarray) -> BatchPlan:
-    """Plan one chunk of checked problems on one thread (a Ray task's body)."""
+def _run_chunk(body, shared, *chunk):
+    """Return ``body(shared, *chunk)`` on one numba thread (every Ray task of a planner)."""
     import numba
     numba.set_num_threads(1)
-    return plan_validated(costs, starts, goals, map_index)
+    return body(shared, *chunk)
 
 
 class RayPlanner:
@@ -129,7 +129,7 @@ class RayPlanner:
                  max_retries: int = 3):
         self.ray = connect(address, num_cpus)
         self.chunk = chunk
-        self._task = self.ray.remote(num_cpus=1, max_retries=max_retries)(_plan_chunk)
+        self._task = self.ray.remote(num_cpus=1, max_retries=max_retries)(_run_chunk)
 
     def cpus(self) -> int:
         """Return the cluster's CPUs."""
@@ -146,13 +146,24 @@ class RayPlanner:
         if total == 0:
             return concatenate_plans([])
         chunk = self.chunk_size(total)
-        maps = self.ray.put(costs)
-        futures = [self._task.remote(maps, starts[lo:lo + chunk], goals[lo:lo + chunk],
+        return concatenate_plans(self.map_chunks(
+            plan_validated, costs, [(starts[lo:lo + chunk], goals[lo:lo + chunk],
                                      map_index[lo:lo + chunk])
-                   for lo in range(0, total, chunk)]
+                                    for lo in range(0, total, chunk)], progress))
+
+    def map_chunks(self, body, shared, chunks, progress=None) -> list:
+        """
+        Return ``[body(shared, *c) for c in chunks]``, each call a Ray task of one CPU.
+
+        ``shared`` (the cost maps) goes into the object store once; ``body`` is a
+        module-level function (the workers import it); the results come back in
+        the chunks' order, ``progress(len(result))`` after each.
+        """
+        shared = self.ray.put(shared)
+        futures = [self._task.remote(body, shared, *chunk) for chunk in chunks]
         parts = []
         for future in futures:          # in order: the batch is the problems' order
             parts.append(self.ray.get(future))
             if progress is not None:
                 progress(len(parts[-1]))
-        return concatenate_plans(parts)
+        return parts
