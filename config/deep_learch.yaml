@@ -56,11 +56,12 @@
     padding: auto                  # auto (free for conv_only, replicate for the others) | free | replicate | zeros
     dilated: false                 # conv_only: six dilated convolutions (field 37; layers 6)
     layers: 4                      # conv_only: 3x3 convolutions (receptive field 2 layers + 1;
-                                   # the launch file gives 6 with dataset:=lidar|moving_object)
+                                   # the launch file gives 6 with dataset:=lidar)
     heading_reach: 0               # conv_only: a gated branch raising the cost this many cells ahead
-                                   # of a moving object (experimental: see the README)
+                                   # of a moving object (the launch file gives 32 with
+                                   # dataset:=moving_object)
     heading_sparsity: 0.003        # the L1 pull of that branch towards 0
-    heading_lr_scale: 0.1          # that branch's Adam step size over learning_rate
+    heading_lr_scale: 0.01         # that branch's Adam step size over learning_rate
     inner_steps: 100               # K per LEARCH iteration (offline default 500: online,
                                    # the data grow between iterations)
     batch_scenes: 32

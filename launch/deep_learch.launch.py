@@ -7,8 +7,9 @@ World, expert (the planner executable as node ``expert`` on ``true_cost``, servi
 ``namespace:=robot1`` moves the whole graph; a second graph in another namespace beside
 it neither hears nor answers the first. ``ros2 launch deep_learch_ros
 deep_learch.launch.py --show-args`` lists the arguments. The learner takes the
-package's defaults for the ``dataset`` (six ``conv_only`` layers on lidar and
-moving_object) over the parameter file's; the ``layers`` argument over both.
+package's defaults for the ``dataset`` (six ``conv_only`` layers on lidar, the
+heading branch on moving_object) over the parameter file's; the ``layers``
+argument over both.
 """
 
 from deep_learch_ros.learning.kind_defaults import kind_settings

@@ -70,7 +70,9 @@ class TestTwoGraphsLearnApart(unittest.TestCase):
                 # Status lags a second behind: its own world's count, never both worlds'.
                 self.assertLessEqual(learner, world + 3, robot)
             self.assertEqual(probe.parameter('/robot1/learner', 'layers'), 4)
-            self.assertEqual(probe.parameter('/robot2/learner', 'layers'), 6)
+            self.assertEqual(probe.parameter('/robot2/learner', 'layers'), 4)
+            self.assertEqual(probe.parameter('/robot1/learner', 'heading_reach'), 0)
+            self.assertEqual(probe.parameter('/robot2/learner', 'heading_reach'), 32)
             self.assertEqual(probe.parameter('/robot2/world_publisher', 'dataset'),
                              'moving_object')
         finally:

@@ -826,8 +826,8 @@ def test_train_and_evaluate_on_the_command_line(tmp_path):
 
 
 def test_each_data_set_kind_trains_its_default_network_and_flags_override_it(tmp_path):
-    for kind in ('lidar', 'moving_object'):
-        assert TrainConfig.for_kind(kind) == TrainConfig(layers=6)
+    assert TrainConfig.for_kind('lidar') == TrainConfig(layers=6)
+    assert TrainConfig.for_kind('moving_object') == TrainConfig(layers=4, heading_reach=32)
     for kind in ('fully_observable', 'stream'):
         assert TrainConfig.for_kind(kind) == TrainConfig()
     assert TrainConfig.for_kind('moving_object', layers=5).layers == 5
@@ -835,7 +835,7 @@ def test_each_data_set_kind_trains_its_default_network_and_flags_override_it(tmp
     save_dataset(generate_dataset('moving_object', 6, 2, params_with(16),
                                   DemoParams(per_scene=3)), data)
     networks = {}
-    for name, flags in (('default', []), ('flag', ['--layers', '3', '--heading-reach', '32']),
+    for name, flags in (('default', []), ('flag', ['--layers', '3', '--heading-reach', '0']),
                         ('paper', ['--paper-settings', '--model', 'conv_only'])):
         out = tmp_path / name
         proc = subprocess.run([str(BIN), 'train', '--data', str(data), '--inner-steps', '2',
@@ -852,8 +852,8 @@ def test_each_data_set_kind_trains_its_default_network_and_flags_override_it(tmp
                  and weights[k].dim() == 4]
         assert len(convs) == config['layers']
         assert ('heading.kernel' in weights) == bool(config['heading_reach'])
-    assert networks == {'default': (6, 0), 'flag': (3, 32), 'paper': (6, 0)}
-    assert load_checkpoint(str(next((tmp_path / 'flag').glob('K*/checkpoint.pt'))))[
+    assert networks == {'default': (4, 32), 'flag': (3, 0), 'paper': (6, 0)}
+    assert load_checkpoint(str(next((tmp_path / 'default').glob('K*/checkpoint.pt'))))[
         'model_state']['heading.kernel'].shape == (8, 33, 33)
 
 
@@ -904,7 +904,8 @@ def test_training_flags_are_the_config_fields_and_paper_settings_start_from_the_
     parser = build_parser()
     base = ['train', '--data', 'x.npz', '--out', 'o']
     assert _train_config(parser.parse_args(base), 'fully_observable') == TrainConfig()
-    assert _train_config(parser.parse_args(base), 'moving_object') == TrainConfig(layers=6)
+    assert _train_config(parser.parse_args(base), 'moving_object') == TrainConfig(
+        heading_reach=32)
     paper = _train_config(parser.parse_args(base + ['--paper-settings', '--width', '16']),
                           'moving_object')
     assert paper == TrainConfig.paper(width=16)

@@ -65,17 +65,17 @@ class TrainConfig:
     dilated: bool = _setting(False, 'conv_only of six dilated convolutions (receptive field 37 '
                              'cells; with layers 6)')
     layers: int = _setting(4, "conv_only's 3x3 convolutions (receptive field 2 layers + 1 "
-                           'cells; 6 on lidar and moving_object data, see for_kind; the paper: 6)')
+                           'cells; 6 on lidar data, see for_kind; the paper: 6)')
     heading_reach: int = _setting(0, 'conv_only: a branch that raises the cost up to this '
                                   "many cells ahead of a moving object's heading pixels, "
-                                  'exactly 0 elsewhere (0: none; experimental: its training '
-                                  'is unstable, see the README)')
+                                  'exactly 0 elsewhere (0: none; 32 on moving_object data, '
+                                  'see for_kind)')
     heading_sparsity: float = _setting(3e-3, 'with heading_reach: the weight of the heading '
                                        "branch's mean in the projection's loss (an L1 pull "
                                        'to 0 where no path holds it up)')
-    heading_lr_scale: float = _setting(0.1, "with heading_reach: the heading branch's Adam "
-                                       'step size, times learning_rate (at 1 its training '
-                                       'runs away sooner)')
+    heading_lr_scale: float = _setting(0.01, "with heading_reach: the heading branch's Adam "
+                                       'step size, times learning_rate (at 0.1 and 1 its '
+                                       'training runs away on some seeds)')
     inner_steps: int = _setting(500, 'K, CNN training steps per LEARCH iteration')
     batch_scenes: int = _setting(32, 'scenes per projection batch')
     learning_rate: float = _setting(1e-3, "Adam's step size")
@@ -171,8 +171,9 @@ class TrainConfig:
         """
         Return the package's defaults for data sets of ``kind`` (with ``overrides``).
 
-        :data:`.kind_defaults.KIND_SETTINGS`: six layers for lidar and the moving
-        object; every other kind (and a stream of received scenes) gets the defaults.
+        :data:`.kind_defaults.KIND_SETTINGS`: six layers for lidar, the heading
+        branch for the moving object; every other kind (and a stream of received
+        scenes) gets the defaults.
         """
         return cls(**{**kind_settings(kind), **overrides})
 
