@@ -60,7 +60,7 @@
     heading_reach: 0               # conv_only: a gated branch raising the cost this many cells ahead
                                    # of a moving object (the launch file gives 32 with
                                    # dataset:=moving_object)
-    heading_sparsity: 0.003        # the L1 pull of that branch towards 0
+    heading_sparsity: 0.01         # the L1 pull of that branch towards 0
     heading_lr_scale: 0.01         # that branch's Adam step size over learning_rate
     inner_steps: 100               # K per LEARCH iteration (offline default 500: online,
                                    # the data grow between iterations)

@@ -70,7 +70,7 @@ class TrainConfig:
                                   "many cells ahead of a moving object's heading pixels, "
                                   'exactly 0 elsewhere (0: none; 32 on moving_object data, '
                                   'see for_kind)')
-    heading_sparsity: float = _setting(3e-3, 'with heading_reach: the weight of the heading '
+    heading_sparsity: float = _setting(1e-2, 'with heading_reach: the weight of the heading '
                                        "branch's mean in the projection's loss (an L1 pull "
                                        'to 0 where no path holds it up)')
     heading_lr_scale: float = _setting(0.01, "with heading_reach: the heading branch's Adam "
