@@ -9,8 +9,8 @@ benchmark's 3 seeds (README, "Depth by data set": true-cost ratio 1.045 against
 1.054, success 0.886 against 0.862). The moving object's heading term reaches 11
 cells ahead, beyond either field: four layers and the heading branch
 (``heading_reach`` 32, which reaches that far ahead of the heading pixels and
-nowhere else) rank 0.793 against six layers' 0.726, the cost ahead above the cost
-behind in 93% of scenes (README, "Learned-cost quality"). Kept free of torch so the
+nowhere else) rank 0.802 against six layers' 0.726, the cost ahead above the cost
+behind in 92% of scenes (README, "Learned-cost quality"). Kept free of torch so the
 launch file can read it.
 """
 
