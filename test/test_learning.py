@@ -163,6 +163,8 @@ def test_loss_augmented_plans_made_a_few_maps_at_a_time_are_the_batch_plans():
     for name in ('points', 'offsets', 'costs', 'values', 'status'):
         assert getattr(whole, name).tobytes() == getattr(direct, name).tobytes(), name
         assert getattr(sliced, name).tobytes() == getattr(direct, name).tobytes(), name
+    with pytest.raises(ValueError, match='floor must be positive'):
+        plan_loss_augmented(costs, margins, data.demo_scene, 0.0)
 
 
 def test_projection_lowers_the_masked_loss_and_the_proximal_term_holds_weights():

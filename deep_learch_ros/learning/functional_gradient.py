@@ -178,8 +178,11 @@ def plan_loss_augmented(costs: np.ndarray, margins: MarginLoss, demo_scene: np.n
     :func:`plan_many` or one of its signature. On a
     :class:`~deep_learch_ros.planning.ray_planner.RayPlanner` the tasks make
     the augmented maps of their own demonstrations from the N cost maps and the
-    paths: the same plans, bit for bit.
+    paths: the same plans, bit for bit. Raises ValueError unless ``floor`` > 0, and
+    what :func:`plan_many` raises for bad maps or end points.
     """
+    if not floor > 0:           # the augmented maps must stay valid cost maps
+        raise ValueError(f'the loss-augmented floor must be positive, got {floor}')
     starts = margins.points[margins.offsets[:-1]]
     goals = margins.points[margins.offsets[1:] - 1]
     if not isinstance(planner, RayPlanner) or not len(margins):
