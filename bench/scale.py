@@ -140,7 +140,8 @@ def main(argv=None):
         rows.append({'planner': f'ray, {workers} workers', 'workers': workers,
                      'seconds': seconds, 'start_seconds': started,
                      'warm_up_seconds': warm_up, 'task_overhead_ms': overhead * 1e3,
-                     'tasks': -(-args.plans // planner.chunk_size(args.plans))})
+                     'tasks': -(-args.plans // planner.chunk_size(args.plans,
+                                                                   args.size ** 2))})
         aug_rows += augmented_on_ray(planner, workers, augmented, aug_expected, args.repeats)
         planner.ray.shutdown()
     for row in rows:

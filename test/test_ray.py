@@ -119,6 +119,18 @@ def test_loss_augmented_plans_ship_the_scenes_maps_and_are_the_local_plans(ray_p
         plan_loss_augmented(blocked, margins, data.demo_scene, 0.05, spy)
 
 
+def test_a_batch_is_cut_into_one_to_four_even_tasks_a_cpu(ray_planner):
+    planner = _ShippedShapes(ray_planner)           # the same 2-CPU cluster, no fixed chunk
+    planner.chunk = None
+    # Problems x cells against TASK_CELLS (4 million), between 2 and 8 tasks here:
+    assert planner.chunk_size(400, 128 * 128) == 200            # 6.6 million cells: 2 tasks
+    assert planner.chunk_size(12_800, 32 * 32) == 4267          # 13 million: 3 tasks
+    assert planner.chunk_size(2_000_000, 128 * 128) == 250_000  # 4 a CPU at most
+    assert planner.chunk_size(10, 16 * 16) == 5                 # 1 a CPU at least
+    assert planner.chunk_size(1, 16 * 16) == 1
+    assert ray_planner.chunk_size(400, 128 * 128) == 16         # a chunk given is kept
+
+
 def _trainers(planner):
     data = generate_dataset('fully_observable', 40, 11, demo_params=DemoParams(per_scene=8))
     config = TrainConfig(model='conv_only', width=4, inner_steps=3, seed=4)

@@ -190,7 +190,7 @@ def plan_loss_augmented(costs: np.ndarray, margins: MarginLoss, demo_scene: np.n
     # Checked here against the scenes' maps: augmenting keeps each cell finite or not
     # and positive (floor > 0), so the errors are plan_many's on the augmented maps.
     costs, starts, goals, demo_scene = validate_problems(costs, starts, goals, demo_scene)
-    size = planner.chunk_size(len(margins))
+    size = planner.chunk_size(len(margins), costs.shape[1] * costs.shape[2])
     chunks = [(margins.chunk(lo, lo + size), demo_scene[lo:lo + size],
                starts[lo:lo + size], goals[lo:lo + size], floor)
               for lo in range(0, len(margins), size)]

@@ -35,6 +35,9 @@ import socket
 
 from .field_dstar import BatchPlan, concatenate_plans, plan_validated, validate_problems
 
+#: Map cells (problems x cells a map) a Ray task should plan at least: about 0.1 s.
+TASK_CELLS = 4_000_000
+
 #: Addresses that mean a Ray on this machine, reached over loopback only.
 LOOPBACK = ('local', 'auto', '127.0.0.1', 'localhost')
 
@@ -121,8 +124,8 @@ class RayPlanner:
     """
     :func:`~.field_dstar.plan_many` with its problems planned as Ray tasks.
 
-    ``chunk``: problems a task (default: enough for about 4 tasks a CPU of the
-    cluster, at least 16); ``max_retries``: reruns of a task whose worker died.
+    ``chunk``: problems a task (default: :meth:`chunk_size`'s, one to four tasks a
+    CPU of the cluster); ``max_retries``: reruns of a task whose worker died.
     """
 
     def __init__(self, address: str = 'auto', chunk: int = None, num_cpus: int = None,
@@ -135,9 +138,22 @@ class RayPlanner:
         """Return the cluster's CPUs."""
         return int(self.ray.cluster_resources().get('CPU', 1))
 
-    def chunk_size(self, total: int) -> int:
-        """Return the problems a task for a batch of ``total``."""
-        return self.chunk or max(16, math.ceil(total / (4 * self.cpus())))
+    def chunk_size(self, total: int, cells: int = 1) -> int:
+        """
+        Return the problems a task for a batch of ``total`` on maps of ``cells`` cells.
+
+        The batch is cut into between one and four tasks a CPU of the cluster, as
+        many as give each task :data:`TASK_CELLS` map cells or more to plan (about
+        0.1 s; a task's own cost is about a millisecond, and on this 2-core machine,
+        beside Ray's own processes, four tasks a CPU of 128x128 problems planned at
+        0.83 to 0.86 of the local batch where one a CPU did at 0.92 to 0.95), and
+        cut evenly. ``chunk``, where given, is used instead.
+        """
+        if self.chunk:
+            return self.chunk
+        cpus = self.cpus()
+        tasks = min(4 * cpus, max(cpus, total * cells // TASK_CELLS))
+        return max(1, math.ceil(total / tasks))
 
     def __call__(self, costs, starts, goals, map_index=None, progress=None) -> BatchPlan:
         """Plan as :func:`~.field_dstar.plan_many` does; ``progress(n)`` after each chunk."""
@@ -145,7 +161,7 @@ class RayPlanner:
         total = len(map_index)
         if total == 0:
             return concatenate_plans([])
-        chunk = self.chunk_size(total)
+        chunk = self.chunk_size(total, costs.shape[1] * costs.shape[2])
         return concatenate_plans(self.map_chunks(
             plan_validated, costs, [(starts[lo:lo + chunk], goals[lo:lo + chunk],
                                      map_index[lo:lo + chunk])
