@@ -137,11 +137,11 @@ def main(argv=None):
         t0 = time.perf_counter()
         planner.ray.get([empty.remote() for _ in range(200)])
         overhead = (time.perf_counter() - t0) / 200
+        chunk = planner.chunk_size(args.plans, args.size ** 2)
         rows.append({'planner': f'ray, {workers} workers', 'workers': workers,
                      'seconds': seconds, 'start_seconds': started,
                      'warm_up_seconds': warm_up, 'task_overhead_ms': overhead * 1e3,
-                     'tasks': -(-args.plans // planner.chunk_size(args.plans,
-                                                                   args.size ** 2))})
+                     'tasks': -(-args.plans // chunk)})
         aug_rows += augmented_on_ray(planner, workers, augmented, aug_expected, args.repeats)
         planner.ray.shutdown()
     for row in rows:
