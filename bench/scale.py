@@ -72,10 +72,8 @@ def augmented_problems(size: int, n: int, demos: int, seed: int) -> tuple:
 def augmented_on_ray(planner, workers: int, augmented: tuple, expected, repeats: int) -> list:
     """Time the loss-augmented batch on ``planner``: maps made in the tasks, maps sent."""
     costs, margins, demo_scene, floor = augmented
-    starts = margins.points[margins.offsets[:-1]]
-    goals = margins.points[margins.offsets[1:] - 1]
-    remote = MarginLoss(margins.points, margins.offsets, margins.shape, margins.scale,
-                        margins.sigma)          # the paths alone: no maps made here
+    starts, goals = margins.ends()
+    remote = margins.chunk(0, len(margins))     # the paths alone: no maps made here
 
     def in_tasks():
         return plan_loss_augmented(costs, remote, demo_scene, floor, planner)

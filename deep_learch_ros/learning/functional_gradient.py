@@ -24,8 +24,8 @@ import numba
 import numpy as np
 
 from ..planning import cell_lengths, plan_many
-from ..planning.field_dstar import BatchPlan, concatenate_plans, plan_validated
-from ..planning.field_dstar import validate_problems
+from ..planning.field_dstar import (BatchPlan, concatenate_plans, plan_validated,
+                                    validate_problems)
 from ..planning.geometry import signed_cell_lengths
 from ..planning.ray_planner import RayPlanner
 from ..worlds.occupancy import OCCUPIED
@@ -132,6 +132,10 @@ class MarginLoss:
     def __len__(self) -> int:
         return len(self.offsets) - 1
 
+    def ends(self) -> tuple:
+        """Return (starts [D, 2], goals [D, 2]): each demonstration's first and last points."""
+        return self.points[self.offsets[:-1]], self.points[self.offsets[1:] - 1]
+
     def path(self, d: int) -> np.ndarray:
         """Return demonstration ``d``'s points [n, 2]."""
         return self.points[self.offsets[d]:self.offsets[d + 1]]
@@ -183,8 +187,7 @@ def plan_loss_augmented(costs: np.ndarray, margins: MarginLoss, demo_scene: np.n
     """
     if not floor > 0:           # the augmented maps must stay valid cost maps
         raise ValueError(f'the loss-augmented floor must be positive, got {floor}')
-    starts = margins.points[margins.offsets[:-1]]
-    goals = margins.points[margins.offsets[1:] - 1]
+    starts, goals = margins.ends()
     if not isinstance(planner, RayPlanner) or not len(margins):
         return planner(augmented_costs(costs, margins.maps, demo_scene, floor), starts, goals)
     # Checked here against the scenes' maps: augmenting keeps each cell finite or not

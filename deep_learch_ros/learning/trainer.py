@@ -102,8 +102,10 @@ class _Split:
     def __init__(self, dataset, config, device, margin_cache=None):
         self.data = dataset
         self.inputs = torch.from_numpy(encode_occupancy(dataset.occupancy)).to(device)
-        self.cache_keys = [(int(dataset.scene_ids[dataset.demo_scene[d]]),
-                            dataset.demo(d).tobytes()) for d in range(dataset.n_demos)]
+        # Keys into a stream's cache of margin maps (none without a cache).
+        self.cache_keys = [] if margin_cache is None else [
+            (int(dataset.scene_ids[dataset.demo_scene[d]]), dataset.demo(d).tobytes())
+            for d in range(dataset.n_demos)]
         # The maps are made when first planned on here (never, planning on Ray).
         self.margins = MarginLoss.of(dataset, config.margin_scale, config.margin_sigma,
                                      self.cache_keys, margin_cache)
