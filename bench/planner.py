@@ -5,8 +5,9 @@ Usage: python bench/planner.py [--repeats 15] [--batch 16000] [--out bench/resul
 
 On the same random maps (costs uniform in 1..10, corner (0, 0) to the opposite
 corner) it times, one core each: Field D* (search + extraction + exact path
-cost) and ``scipy.sparse.csgraph.dijkstra`` on the 8-connected corner graph
-including the graph's construction; then plans per second of the batched
+cost, in a :class:`Workspace` kept between plans, as the planner node keeps one; the
+``fresh`` column without one) and ``scipy.sparse.csgraph.dijkstra`` on the
+8-connected corner graph including the graph's construction; then plans per second of the batched
 planner on all cores for ``--batch`` problems on 64x64 maps. Medians of
 ``--repeats`` runs; the machine is shared, so compare the ratio column.
 """
@@ -116,7 +117,11 @@ def main(argv=None):
     for size in (64, 128, 256):
         cost = rng.uniform(1.0, 10.0, (size, size))
         goal = (size, size)
-        fdstar = median_seconds(lambda: plan(cost, (0, 0), goal), args.repeats)
+        # As a planner that plans again keeps its workspace (the planner node keeps one a
+        # thread); the fresh column makes the search's arrays anew each plan.
+        workspace = field_dstar.Workspace()
+        fdstar = median_seconds(lambda: plan(cost, (0, 0), goal, workspace), args.repeats)
+        fresh = median_seconds(lambda: plan(cost, (0, 0), goal), args.repeats)
 
         def scipy_dijkstra():
             graph = corner_graph(cost)
@@ -130,6 +135,7 @@ def main(argv=None):
         floor_t = median_seconds(lambda: plain_dijkstra(padded, goal_x, goal_y), args.repeats)
         nodes = (size + 1) ** 2
         rows.append({'size': size, 'nodes': nodes, 'field_dstar_ms': fdstar * 1e3,
+                     'field_dstar_fresh_workspace_ms': fresh * 1e3,
                      'scipy_dijkstra_ms': scipy_t * 1e3,
                      'field_dstar_ns_per_node': fdstar / nodes * 1e9,
                      'ratio_field_dstar_over_scipy': fdstar / scipy_t,
@@ -145,10 +151,11 @@ def main(argv=None):
     batch_s = time.perf_counter() - t0
     assert (result.status == 0).all()
 
-    print(f'{"size":>6} {"Field D* ms":>12} {"scipy ms":>10} {"ns/node":>8} {"ratio":>6} '
-          f'{"search ns/node":>15} {"floor ns/node":>14}')
+    print(f'{"size":>6} {"Field D* ms":>12} {"fresh ms":>9} {"scipy ms":>10} {"ns/node":>8} '
+          f'{"ratio":>6} {"search ns/node":>15} {"floor ns/node":>14}')
     for r in rows:
-        print(f'{r["size"]:>6} {r["field_dstar_ms"]:>12.2f} {r["scipy_dijkstra_ms"]:>10.2f} '
+        print(f'{r["size"]:>6} {r["field_dstar_ms"]:>12.2f} '
+              f'{r["field_dstar_fresh_workspace_ms"]:>9.2f} {r["scipy_dijkstra_ms"]:>10.2f} '
               f'{r["field_dstar_ns_per_node"]:>8.0f} {r["ratio_field_dstar_over_scipy"]:>6.2f} '
               f'{r["search_ns_per_node"]:>15.0f} {r["plain_dijkstra_ns_per_node"]:>14.0f}')
     threads = numba.config.NUMBA_NUM_THREADS

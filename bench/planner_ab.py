@@ -2,6 +2,7 @@
 Two versions of the planner timed in one process, plan by plan, interleaved.
 
 Usage: python bench/planner_ab.py BEFORE_TREE [AFTER_TREE] [--repeats 15] [--pairs 150]
+                                  [--workspace]
 
 Each tree's ``deep_learch_ros/planning`` package (self-contained: relative imports
 only) is copied into a temporary folder under its own name and imported, so both
@@ -64,14 +65,20 @@ def main(argv=None):
     parser.add_argument('--repeats', type=int, default=15)
     parser.add_argument('--pairs', type=int, default=150)
     parser.add_argument('--seed', type=int, default=0)
+    parser.add_argument('--workspace', action='store_true',
+                        help='plan in a kept Workspace where a tree has one (as the planner '
+                        'node does)')
     args = parser.parse_args(argv)
     numba.set_num_threads(1)
     with tempfile.TemporaryDirectory() as into:
         sys.path.insert(0, into)
         versions = {'before': load_planning(args.before, 'planning_before', into),
                     'after': load_planning(args.after, 'planning_after', into)}
-        for module in versions.values():          # compile outside the timings
-            module.plan(np.ones((4, 4)), (0, 0), (4, 4))
+        extra = {name: (module.Workspace(),)
+                 if args.workspace and hasattr(module, 'Workspace') else ()
+                 for name, module in versions.items()}
+        for name, module in versions.items():          # compile outside the timings
+            module.plan(np.ones((4, 4)), (0, 0), (4, 4), *extra[name])
         print(f'{"problem":<36} {"before":>8} {"after":>8} {"after/before":>12}')
         for label, cases, nodes in problems(np.random.default_rng(args.seed), args.pairs,
                                             args.repeats):
@@ -83,7 +90,7 @@ def main(argv=None):
                 order.reverse()
                 for name, module in order:
                     t0 = time.perf_counter()
-                    module.plan(cost, start, goal)
+                    module.plan(cost, start, goal, *extra[name])
                     times[name].append(time.perf_counter() - t0)
             scale = 1e9 / nodes if nodes else 1e3
             med = {name: statistics.median(t) * scale for name, t in times.items()}

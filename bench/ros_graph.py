@@ -43,7 +43,7 @@ from deep_learch_ros.nodes.conversions import (cost_to_values, make_grid,  # noq
 from deep_learch_ros.nodes.qos import DEMONSTRATIONS, LATCHED  # noqa: E402
 from deep_learch_ros.nodes.scripting import cpu_seconds, StatusCache  # noqa: E402
 from deep_learch_ros.nodes.spin import spin_until  # noqa: E402
-from deep_learch_ros.planning import plan  # noqa: E402
+from deep_learch_ros.planning import plan, Workspace  # noqa: E402
 from deep_learch_ros.worlds import generate_dataset  # noqa: E402
 from deep_learch_ros.worlds.generate import params_with  # noqa: E402
 from nav_msgs.msg import OccupancyGrid, Path  # noqa: E402
@@ -147,7 +147,9 @@ def get_plan_round_trips(n_requests: int, log) -> dict:
         assert client.wait_for_service(timeout_sec=60), 'no planner'
         executor = SingleThreadedExecutor()      # a client keeps its executor
         executor.add_node(node)
-        times, core = [], []
+        _wait_for_a_plan(executor, client)
+        workspace = Workspace()
+        times, core, failed = [], [], 0
         for k in range(n_requests + 20):
             req = _random_request(rng)
             t0 = time.perf_counter()
@@ -155,7 +157,8 @@ def get_plan_round_trips(n_requests: int, log) -> dict:
             spin_until(executor, future.done, 30)
             dt = time.perf_counter() - t0
             if future.result() is None or len(future.result().plan.poses) < 2:
-                continue                  # the planner has not got the map yet
+                failed += 1               # no obstacles on the map: every request plans
+                continue
             if k >= 20:                   # the first calls warm DDS and the JIT caches
                 times.append(dt * 1e3)
                 start = metres_to_grid(msg.info, req.start.pose.position.x,
@@ -163,15 +166,28 @@ def get_plan_round_trips(n_requests: int, log) -> dict:
                 goal = metres_to_grid(msg.info, req.goal.pose.position.x,
                                       req.goal.pose.position.y)
                 t0 = time.perf_counter()
-                plan(cost, start, goal)
+                plan(cost, start, goal, workspace)      # as the planner node plans
                 core.append((time.perf_counter() - t0) * 1e3)
     finally:
         node.destroy_node()
         _stop(planner)
     times.sort()
-    return {'requests': len(times), 'p50_ms': statistics.median(times),
+    return {'requests': len(times), 'failed': failed, 'p50_ms': statistics.median(times),
             'p99_ms': times[int(0.99 * (len(times) - 1))], 'max_ms': times[-1],
             'core_plan_p50_ms': statistics.median(core)}
+
+
+def _wait_for_a_plan(executor, client, timeout=30.0):
+    """Ask for one plan until the planner answers with a path (it has the latched map)."""
+    req = _random_request(np.random.default_rng(1))
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        future = client.call_async(req)
+        spin_until(executor, future.done, timeout)
+        if future.result() is not None and len(future.result().plan.poses) >= 2:
+            return
+        time.sleep(0.05)
+    raise RuntimeError(f'the planner planned nothing in {timeout:g} s: no map?')
 
 
 def _burst(node, value, pub, msgs, n, timeout=180):
@@ -276,8 +292,9 @@ def main(argv=None):
             plans = get_plan_round_trips(args.requests, log)
             rounds.append(plans)
             print(f'GetPlan 128x128: p50 {plans["p50_ms"]:.2f} ms, p99 {plans["p99_ms"]:.2f} '
-                  f'ms over {plans["requests"]} requests (goal: p50 under 5 ms); the core '
-                  f'planner alone: p50 {plans["core_plan_p50_ms"]:.2f} ms', flush=True)
+                  f'ms over {plans["requests"]} requests ({plans["failed"]} failed; goal: p50 '
+                  f'under 5 ms); the core planner alone: p50 {plans["core_plan_p50_ms"]:.2f} ms',
+                  flush=True)
         if not args.get_plan_only and not args.executors:
             learner = learner_figures(args.demos, log)
             for name in ('idle', 'training'):

@@ -4,8 +4,8 @@ import math
 import time
 
 from deep_learch_ros.planning import (InvalidCostMapError, NoPathError, path_cost, plan,
-                                      plan_many, PointInObstacleError, PointOutsideMapError,
-                                      value_function)
+                                      plan_many, PlanningError, PointInObstacleError,
+                                      PointOutsideMapError, value_function, Workspace)
 from deep_learch_ros.planning.field_dstar import compute_cost, validate_problems
 from deep_learch_ros.planning.grid_graph import corner_distances
 from grid_checks import (assert_path_respects_walls, closed_corners, diagonal_wall,
@@ -468,6 +468,68 @@ def test_a_search_resumed_at_a_larger_margin_equals_one_run_to_it():
         np.testing.assert_array_equal(c1, c2)
         np.testing.assert_array_equal(v1, v2)
         assert (s1, k1) == (s2, k2)
+
+
+def test_a_workspace_kept_between_plans_changes_no_plan():
+    """
+    One Workspace for plans of other sizes, queues and refusals in turn changes no plan.
+
+    Each plan is bit for bit what a fresh workspace gives: a value, key or bucket
+    left from the plan before would change one.
+    """
+    rng = np.random.default_rng(31)
+    workspace = Workspace()
+    compared = 0
+    for k in range(80):
+        h, w = ((8, 8), (13, 21), (8, 8), (30, 17))[k % 4]
+        cost = random_map(rng, h, w, 0.15)
+        if k % 3 == 0:          # costs over 10^6:1: the heap, not the bucket queue
+            free = np.isfinite(cost)
+            cost[free] = 10.0 ** rng.uniform(0, 6, free.sum())
+        start, goal = rng.uniform(0, (w, h)), rng.uniform(0, (w, h))
+        try:
+            fresh = plan(cost, start, goal)
+        except PlanningError as exc:
+            with pytest.raises(type(exc)):
+                plan(cost, start, goal, workspace)
+            continue
+        kept = plan(cost, start, goal, workspace)
+        np.testing.assert_array_equal(kept.path, fresh.path)
+        assert (kept.cost, kept.value) == (fresh.cost, fresh.value)
+        compared += 1
+    assert compared > 30
+
+
+def test_the_lookahead_floor_is_below_every_point_value():
+    """
+    The lookahead's floor lies at or below the value the lookahead finds, at any point.
+
+    Extraction skips a lookahead when ``_value_floor`` shows it cannot win.
+    """
+    from deep_learch_ros.planning.field_dstar import (_point_value, _value_floor,
+                                                      search_values)
+    from deep_learch_ros.planning.geometry import pad_cost
+    rng = np.random.default_rng(8)
+    cand, corners = np.empty((32, 4)), np.empty((3, 3))
+    checked = tight = 0
+    for _ in range(30):
+        n = int(rng.integers(6, 20))
+        cost = random_map(rng, n, n, 0.2)
+        padded = pad_cost(cost)
+        goal = free_nodes(cost)[0] + rng.uniform(0, 1, 2) * (rng.random() < 0.5)
+        goal = np.minimum(goal, n)
+        values = search_values(padded, *goal)
+        for _ in range(200):
+            q = rng.uniform(0, n, 2)
+            axis = rng.integers(0, 3)            # on a vertical or horizontal edge, or not
+            if axis < 2:
+                q[axis] = np.floor(q[axis])
+            value = _point_value(padded, values, *q, *goal, cand, corners)
+            floor = _value_floor(values, *q, *goal)
+            assert floor <= value
+            checked += 1
+            tight += floor > 0.9 * value > 0
+    assert checked == 6000 and tight > 100
 
 
 def _closed_values(padded, start, goal, focus):

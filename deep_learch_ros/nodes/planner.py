@@ -35,7 +35,7 @@ from .lifecycle import autostart, declare_autostart
 from .parameters import declare, float_range, int_range
 from .qos import EVERY_SCENE, SERVICE_QUEUE
 from .spin import events_executor, run_node
-from ..planning import plan, PlanningError
+from ..planning import plan, PlanningError, Workspace
 from ..planning.errors import NoPathError, PointOutsideMapError
 
 
@@ -47,16 +47,19 @@ REFUSALS = ('inactive', 'tolerance', 'no_map', 'stamp', 'frame', 'planning')
 EXECUTORS = ('events', 'single')
 
 
-class _ReplyPoses(threading.local):
+class _PerThread(threading.local):
     """
-    The replies' PoseStamped objects, one list per executor thread, refilled each reply.
+    What each executor thread keeps from one request to the next.
 
-    rclpy has sent a thread's last reply before that thread runs another callback, and
-    making new PoseStamped objects is most of the cost of a Path.
+    ``pool``: the replies' PoseStamped objects, refilled each reply (rclpy has sent a
+    thread's last reply before that thread runs another callback, and making new
+    PoseStamped objects is most of the cost of a Path). ``workspace``: the search's
+    arrays (a :class:`Workspace` is for one thread at a time).
     """
 
     def __init__(self):
         self.pool = []
+        self.workspace = Workspace()
 
 
 class PlannerNode(LifecycleNode):
@@ -90,7 +93,7 @@ class PlannerNode(LifecycleNode):
         self._newest = None
         self._active = False
         self._entities = []                 # what configure made and cleanup destroys
-        self._reply_poses = _ReplyPoses()
+        self._per_thread = _PerThread()
         self.counts = {'maps': 0, 'bad_maps': 0, 'requests': 0, 'answered': 0, 'refused': 0,
                        **{f'refused_{why}': 0 for why in REFUSALS}}
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
@@ -224,12 +227,12 @@ class PlannerNode(LifecycleNode):
                   for name, pose in (('start', request.start), ('goal', request.goal))}
         try:
             result = plan(cost, metres_to_grid(info, *points['start']),
-                          metres_to_grid(info, *points['goal']))
+                          metres_to_grid(info, *points['goal']), self._per_thread.workspace)
         except PlanningError as exc:
             return self._refuse(response, 'planning', self._in_metres(exc, info, points),
                                 routine=isinstance(exc, NoPathError))
         response.plan = make_path(grid_to_metres(msg.info, result.path), frame,
-                                  msg.info.map_load_time, pool=self._reply_poses.pool)
+                                  msg.info.map_load_time, pool=self._per_thread.pool)
         self.counts['answered'] += 1
         if self._plan_pub.get_subscription_count() > 0:   # serializing it costs ~0.5 ms
             self._plan_pub.publish(response.plan)

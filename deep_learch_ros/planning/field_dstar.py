@@ -246,6 +246,40 @@ def _touching_cells(x, y, h, w):
 
 
 @numba.njit(cache=True, nogil=True)
+def _workspace_sizes(h, w):
+    """Return (floats, ints, flags): the entries of a workspace's three buffers."""
+    n_nodes = (h + 3) * (w + 3)
+    # Each node is pushed at most once per neighbour's expansion, plus seeds.
+    cap = 9 * n_nodes + 16
+    return 4 * n_nodes + cap + 4 + (h + 2) * (w + 2), 2 * cap + BUCKETS_MAX, n_nodes
+
+
+@numba.njit(cache=True, nogil=True)
+def _workspace_views(floats, ints, flags, h, w):
+    """
+    Return a search's arrays (see :func:`new_workspace`) as views of three flat buffers.
+
+    ``floats`` float64, ``ints`` int64 and ``flags`` bool, of the lengths
+    :func:`_workspace_sizes` gives; the padded map's room, last in ``floats``,
+    is left out (:func:`_padded_view`).
+    """
+    n = (h + 3) * (w + 3)
+    cap = 9 * n + 16
+    queue = floats[4 * n + cap:4 * n + cap + 4]
+    queue[:] = 0.0
+    return (floats[:n], floats[n:2 * n], flags[:n], floats[4 * n:4 * n + cap], ints[:cap],
+            floats[2 * n:3 * n], floats[3 * n:4 * n], ints[cap:2 * cap],
+            ints[2 * cap:2 * cap + BUCKETS_MAX], queue)
+
+
+@numba.njit(cache=True, nogil=True)
+def _padded_view(floats, h, w):
+    """Return the room for the [H + 2, W + 2] padded map at the end of ``floats``."""
+    start = floats.shape[0] - (h + 2) * (w + 2)
+    return floats[start:].reshape(h + 2, w + 2)
+
+
+@numba.njit(cache=True, nogil=True)
 def new_workspace(h, w):
     """
     Arrays one search on an [H, W] map needs; reuse them across searches.
@@ -259,13 +293,36 @@ def new_workspace(h, w):
     ``queue`` (bucket width, bucket mask (0: the heap), current bucket, entries
     used).
     """
-    n_nodes = (h + 3) * (w + 3)
-    # Each node is pushed at most once per neighbour's expansion, plus seeds.
-    cap = 9 * n_nodes + 16
-    return (np.empty(n_nodes), np.empty(n_nodes), np.empty(n_nodes, dtype=np.bool_),
-            np.empty(cap), np.empty(cap, dtype=np.int64), np.empty(n_nodes),
-            np.empty(n_nodes), np.empty(cap, dtype=np.int64),
-            np.empty(BUCKETS_MAX, dtype=np.int64), np.zeros(4))
+    n_floats, n_ints, n_flags = _workspace_sizes(h, w)
+    return _workspace_views(np.empty(n_floats), np.empty(n_ints, dtype=np.int64),
+                            np.empty(n_flags, dtype=np.bool_), h, w)
+
+
+class Workspace:
+    """
+    Scratch memory for :func:`plan`, kept from one plan to the next.
+
+    A plan's search arrays are about 4 MB at 128x128. Made afresh for each plan,
+    their pages fault in again every time (224 faults a 128x128 plan); a
+    workspace passed to :func:`plan` keeps them, and remakes them only when the
+    map's shape changes. One per thread: two plans at once must not share one.
+    Python holds only the three flat buffers (numba makes the views), since a
+    tuple of arrays returned from numba's cache can fail to unbox (see
+    :func:`_plan_alone`).
+    """
+
+    def __init__(self):
+        self._shape = None
+        self._buffers = ()
+
+    def buffers(self, h: int, w: int) -> tuple:
+        """Return (floats, ints, flags) sized for an [H, W] map."""
+        if self._shape != (h, w):
+            n_floats, n_ints, n_flags = _workspace_sizes(h, w)
+            self._buffers = (np.empty(n_floats), np.empty(n_ints, dtype=np.int64),
+                             np.empty(n_flags, dtype=np.bool_))
+            self._shape = (h, w)
+        return self._buffers
 
 
 @numba.njit(cache=True, nogil=True)
@@ -645,6 +702,27 @@ def _point_value(padded, values, qx, qy, gx, gy, cand, corners):
 
 
 @numba.njit(cache=True, nogil=True)
+def _value_floor(values, qx, qy, gx, gy):
+    """
+    Return a lower bound on :func:`_point_value` at q: no move from q scores less.
+
+    Each move from q ends at a corner of a cell q touches (score: step plus the
+    corner's value), inside one of those cells' edges (step plus a value between
+    its corners'), or, in the goal's window, at the goal (step plus 0); steps are
+    not negative. So: 0 in the goal's window, else the least value among those
+    corners. Extraction skips the lookahead of a move this bound shows cannot win.
+    """
+    if _near_goal(qx, qy, gx, gy):
+        return 0.0
+    r0, r1, c0, c1 = _touching_cells(qx, qy, values.shape[0] - 3, values.shape[1] - 3)
+    low = np.inf
+    for i in range(r0, r1 + 2):
+        for j in range(c0, c1 + 2):
+            low = min(low, values[i + 1, j + 1])
+    return low
+
+
+@numba.njit(cache=True, nogil=True)
 def _was_visited(visited, i, j):
     if 0 <= i < visited.shape[0] and 0 <= j < visited.shape[1]:
         return visited[i, j]
@@ -724,8 +802,10 @@ def extract_path(padded, values, sx, sy, gx, gy, out):
                 if kind == 3:
                     x = _snap(s1j + t * (s2j - s1j))
                     y = _snap(s1i + t * (s2i - s1i))
-                    rest = _point_value(padded, values, x, y, gx, gy, ahead, corners)
-                    v = c * math.sqrt(1.0 + t * t) + rest
+                    step_cost = c * math.sqrt(1.0 + t * t)
+                    if step_cost + _value_floor(values, x, y, gx, gy) >= best:
+                        continue        # cannot beat the best move so far
+                    v = step_cost + _point_value(padded, values, x, y, gx, gy, ahead, corners)
                     if v < best:
                         best = v
                         qx, qy, q2x, q2y = x, y, np.nan, np.nan
@@ -745,6 +825,8 @@ def extract_path(padded, values, sx, sy, gx, gy, out):
                 elif _is_node(x, y):
                     if _was_visited(visited, int(y), int(x)):
                         continue
+                elif cand[m, 3] + _value_floor(values, x, y, gx, gy) >= best:
+                    continue            # cannot beat the best move so far
                 else:
                     v = cand[m, 3] + _point_value(padded, values, x, y, gx, gy, ahead, corners)
                 if v < best:
@@ -921,6 +1003,17 @@ def _plan_alone(padded, sx, sy, gx, gy, out, stop_margin):
     winding path after this file changed, and the next ``plan`` after a batch did too.
     """
     work = new_workspace(padded.shape[0] - 2, padded.shape[1] - 2)
+    return _plan_one(padded, sx, sy, gx, gy, out, work, stop_margin)
+
+
+@numba.njit(cache=True, nogil=True)
+def _plan_in(cost, sx, sy, gx, gy, out, floats, ints, flags, stop_margin):
+    """:func:`_plan_one` on ``cost`` [H, W] in a :class:`Workspace`'s buffers."""
+    h, w = cost.shape
+    padded = _padded_view(floats, h, w)
+    padded[:] = np.inf
+    padded[1:-1, 1:-1] = cost
+    work = _workspace_views(floats, ints, flags, h, w)
     return _plan_one(padded, sx, sy, gx, gy, out, work, stop_margin)
 
 
@@ -1161,12 +1254,15 @@ def concatenate_plans(parts) -> BatchPlan:
                      np.concatenate([p.status for p in parts]))
 
 
-def plan(cost, start, goal) -> Plan:
+def plan(cost, start, goal, workspace: Workspace | None = None) -> Plan:
     """
     Plan from ``start`` to ``goal`` (x, y) on ``cost`` [H, W] with Field D*.
 
-    Raises :class:`InvalidCostMapError`, :class:`PointOutsideMapError`,
-    :class:`PointInObstacleError` or :class:`NoPathError`.
+    ``workspace``: a :class:`Workspace` to plan in (one per thread), kept by a
+    caller that plans again and again; without one the search's arrays are made
+    for this plan. Raises :class:`InvalidCostMapError`,
+    :class:`PointOutsideMapError`, :class:`PointInObstacleError` or
+    :class:`NoPathError`.
     """
     cost = validate_cost(cost)
     if cost.ndim != 2:
@@ -1174,12 +1270,14 @@ def plan(cost, start, goal) -> Plan:
     s = _validate_points([start], cost[None], _ONE_MAP, 'start')[0]
     g = _validate_points([goal], cost[None], _ONE_MAP, 'goal')[0]
     h, w = cost.shape
-    padded = pad_cost(cost)
+    floats, ints, flags = (workspace or Workspace()).buffers(h, w)
     out = np.empty((_path_capacity(h, w), 2))
-    n, value, path_cost_, status = _plan_alone(padded, *s, *g, out, STOP_MARGIN)
+    n, value, path_cost_, status = _plan_in(cost, *s, *g, out, floats, ints, flags,
+                                            STOP_MARGIN)
     if status == BUFFER_FULL:
         out = np.empty((_max_path_points(h, w), 2))
-        n, value, path_cost_, status = _plan_alone(padded, *s, *g, out, STOP_MARGIN)
+        n, value, path_cost_, status = _plan_in(cost, *s, *g, out, floats, ints, flags,
+                                                STOP_MARGIN)
     if status == NO_PATH:
         raise NoPathError(f'the goal ({g[0]:g}, {g[1]:g}) cannot be reached from the start '
                           f'({s[0]:g}, {s[1]:g})')

@@ -43,9 +43,9 @@ def validate_cost(cost) -> np.ndarray:
             f'a cost map is a non-empty 2D array of numbers, got shape {arr.shape} '
             f'dtype {arr.dtype}')
     arr = np.ascontiguousarray(arr, dtype=np.float64)
-    if np.isnan(arr).any():
-        raise InvalidCostMapError('the cost map has NaN entries')
-    if (arr <= 0).any():
+    if not (arr > 0).all():             # one pass: NaN fails it too
+        if np.isnan(arr).any():
+            raise InvalidCostMapError('the cost map has NaN entries')
         raise InvalidCostMapError(
             f'costs must be positive (inf for obstacles); the smallest is {arr.min()}')
     return arr
