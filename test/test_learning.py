@@ -2,6 +2,7 @@
 
 from dataclasses import replace
 import json
+import math
 import os
 import pickle
 import shutil
@@ -12,7 +13,8 @@ from deep_learch_ros.install_paths import program
 from deep_learch_ros.learning.checkpoint import (CheckpointError, load_checkpoint,
                                                  save_checkpoint)
 from deep_learch_ros.learning.costmaps import planning_costs, reference_costs
-from deep_learch_ros.learning.functional_gradient import (_plan_augmented_chunk, margin_map,
+from deep_learch_ros.learning.functional_gradient import (_plan_augmented_chunk,
+                                                          augmented_costs, margin_map,
                                                           MarginLoss, occupied_targets,
                                                           plan_loss_augmented,
                                                           regression_targets, squared_distances,
@@ -143,6 +145,22 @@ def test_a_growing_stream_makes_each_margin_map_once_and_forgets_dropped_ones():
     for d, key in enumerate(trainer.train.cache_keys):
         assert np.array_equal(cache[key], margin_map(trainer.train.data.demo(d), (16, 16),
                                                      0.1, 2.0))
+
+
+def test_augmented_costs_are_numpys_maximum_of_the_difference_bit_for_bit():
+    """The one-pass kernel against numpy's gather, difference and maximum, in each dtype."""
+    rng = np.random.default_rng(3)
+    for cost_dtype, margin_dtype in ((np.float64, np.float32), (np.float32, np.float32),
+                                     (np.float64, np.float64)):
+        costs = rng.uniform(0.05, 3.0, (7, 9, 11)).astype(cost_dtype)
+        costs[rng.random(costs.shape) < 0.1] = np.inf
+        margins = rng.uniform(0.0, 1.0, (30, 9, 11)).astype(margin_dtype)
+        scene = rng.integers(0, 7, 30)
+        for floor in (0.1, 1e-3):
+            expected = np.maximum(costs[scene] - margins, floor)
+            got = augmented_costs(costs, margins, scene, floor)
+            assert got.dtype == expected.dtype
+            np.testing.assert_array_equal(got, expected)
 
 
 def test_loss_augmented_plans_made_a_few_maps_at_a_time_are_the_batch_plans():
@@ -749,6 +767,31 @@ def test_metrics_against_closed_forms():
     assert mean == pytest.approx(2.0) and hausdorff == pytest.approx(2.0)
     assert rank_correlation(np.arange(10.0), np.arange(10.0) ** 3) == pytest.approx(1.0)
     assert rank_correlation(np.arange(10.0), -np.arange(10.0)) == pytest.approx(-1.0)
+
+
+def test_path_distances_equal_a_dense_numpy_computation():
+    """The compiled distances against numpy's: the paths resampled, every pair of points."""
+    rng = np.random.default_rng(5)
+
+    def dense(path):
+        seg = np.hypot(*np.diff(path, axis=0).T)
+        along = np.concatenate([[0.0], np.cumsum(seg)])
+        t = np.linspace(0.0, along[-1], max(int(np.ceil(along[-1] / 0.25)) + 1, 2))
+        return np.stack([np.interp(t, along, path[:, 0]), np.interp(t, along, path[:, 1])], 1)
+
+    for _ in range(200):
+        a = rng.uniform(0, 32, (int(rng.integers(2, 30)), 2))
+        b = rng.uniform(0, 32, (int(rng.integers(2, 30)), 2))
+        pa, pb = dense(a), dense(b)
+        d = np.hypot(pa[:, None, 0] - pb[None, :, 0], pa[:, None, 1] - pb[None, :, 1])
+        mean, hausdorff = path_distances(a, b)
+        assert mean == pytest.approx(0.5 * (d.min(1).mean() + d.min(0).mean()), rel=1e-12)
+        assert hausdorff == pytest.approx(max(d.min(1).max(), d.min(0).max()), rel=1e-12)
+    # A point 3 cells beside the middle of a segment 8 long: Hausdorff 5 (to the ends);
+    # the segment's mean distance to it (1/8) integral sqrt(9 + u^2), u in [-4, 4].
+    mean, hausdorff = path_distances(np.array([[3.0, 4.0]]), np.array([[0.0, 0.0], [0.0, 8.0]]))
+    assert hausdorff == pytest.approx(5.0)
+    assert mean == pytest.approx(0.5 * (3.0 + (20.0 + 4.5 * math.log(9.0)) / 8.0), abs=0.03)
 
 
 def test_invalid_settings_are_refused():

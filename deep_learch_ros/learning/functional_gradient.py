@@ -166,8 +166,30 @@ class MarginLoss:
 
 def augmented_costs(costs: np.ndarray, margins: np.ndarray, demo_scene: np.ndarray,
                     floor: float) -> np.ndarray:
-    """Return loss-augmented costs [D, H, W]: ``max(c[scene] - l_d, floor)`` per demonstration."""
-    return np.maximum(costs[demo_scene] - margins, floor)
+    """
+    Return loss-augmented costs [D, H, W]: ``max(c[scene] - l_d, floor)`` per demonstration.
+
+    ``costs`` [N, H, W], ``margins`` [D, H, W], ``demo_scene`` [D] each
+    demonstration's scene. In numpy's dtype (float64 for float64 costs), made in
+    one pass: numpy's gather, difference and maximum made three D x H x W arrays.
+    """
+    costs = np.asarray(costs)
+    margins = np.asarray(margins)
+    out = np.empty(margins.shape, dtype=np.result_type(costs.dtype, margins.dtype))
+    _augment_into(costs, margins, np.asarray(demo_scene, dtype=np.int64), float(floor), out)
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _augment_into(costs, margins, demo_scene, floor, out):
+    """Write ``max(costs[demo_scene[d]] - margins[d], floor)`` into ``out[d]``, each d."""
+    for d in range(margins.shape[0]):
+        cost = costs[demo_scene[d]]
+        margin = margins[d]
+        target = out[d]
+        for i in range(margin.shape[0]):
+            for j in range(margin.shape[1]):
+                target[i, j] = max(cost[i, j] - margin[i, j], floor)
 
 
 def plan_loss_augmented(costs: np.ndarray, margins: MarginLoss, demo_scene: np.ndarray,

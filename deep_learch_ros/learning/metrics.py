@@ -1,5 +1,8 @@
 """Held-out metrics: LEARCH loss, true-cost ratio, path distances, success, rank correlation."""
 
+import math
+
+import numba
 import numpy as np
 
 from .costmaps import planning_costs
@@ -10,26 +13,46 @@ from ..planning.geometry import path_costs
 from ..worlds.occupancy import OCCUPIED
 
 
+@numba.njit(cache=True, nogil=True)
 def resample(path: np.ndarray, step: float = 0.25) -> np.ndarray:
     """Return points [m, 2] every ``step`` cells along the polyline ``path`` [n, 2]."""
-    if len(path) == 1:
+    n = path.shape[0]
+    if n == 1:
         return path.copy()
-    seg = np.hypot(*np.diff(path, axis=0).T)
-    along = np.concatenate([[0.0], np.cumsum(seg)])
-    t = np.linspace(0.0, along[-1], max(int(np.ceil(along[-1] / step)) + 1, 2))
-    return np.stack([np.interp(t, along, path[:, 0]), np.interp(t, along, path[:, 1])], axis=1)
+    along = np.empty(n)         # arc length at each vertex
+    along[0] = 0.0
+    for i in range(1, n):
+        along[i] = along[i - 1] + math.hypot(path[i, 0] - path[i - 1, 0],
+                                             path[i, 1] - path[i - 1, 1])
+    t = np.linspace(0.0, along[-1], max(int(math.ceil(along[-1] / step)) + 1, 2))
+    out = np.empty((t.shape[0], 2))
+    out[:, 0] = np.interp(t, along, np.ascontiguousarray(path[:, 0]))
+    out[:, 1] = np.interp(t, along, np.ascontiguousarray(path[:, 1]))
+    return out
 
 
+@numba.njit(cache=True, nogil=True)
 def path_distances(a: np.ndarray, b: np.ndarray) -> tuple:
     """
     Return (mean, Hausdorff) distance in cells between polylines ``a`` and ``b``.
 
     The mean is the average of the two directed mean nearest-point distances;
-    both on the paths resampled every quarter cell.
+    both on the paths resampled every quarter cell. (Compiled: the evaluation
+    measures thousands of path pairs an iteration, and in numpy this took a third
+    of its time.)
     """
     pa, pb = resample(a), resample(b)
-    d = np.hypot(pa[:, None, 0] - pb[None, :, 0], pa[:, None, 1] - pb[None, :, 1])
-    ab, ba = d.min(axis=1), d.min(axis=0)
+    ab = np.full(pa.shape[0], np.inf)      # squared, nearest point of b to each of a
+    ba = np.full(pb.shape[0], np.inf)
+    for i in range(pa.shape[0]):
+        for j in range(pb.shape[0]):
+            dx = pa[i, 0] - pb[j, 0]
+            dy = pa[i, 1] - pb[j, 1]
+            d2 = dx * dx + dy * dy
+            ab[i] = min(ab[i], d2)
+            ba[j] = min(ba[j], d2)
+    ab = np.sqrt(ab)
+    ba = np.sqrt(ba)
     return 0.5 * (ab.mean() + ba.mean()), max(ab.max(), ba.max())
 
 
