@@ -365,14 +365,18 @@ def test_learner_killed_mid_iteration_comes_back_with_all_its_input(tmp_path):
         learner.wait(timeout=30)
         seen = status.get('/learner', 'iteration')
         status.by_node.clear()
-        # Nothing is sent again: the restarted learner has it all from its journal, and
-        # its checkpoint (written after every iteration) is at most one iteration behind.
+        # Nothing is sent again: the restarted learner has it all from its journal. Its
+        # checkpoint is written after every iteration, before the status that reports
+        # it, so it resumes at the iteration the status said or one past it (a kill
+        # between the two): that first status has no trainer counts yet.
         learner = start()
         assert graph.spin_until(lambda: status.get('/learner', 'scenes') >= 0, 90)
         assert status.get('/learner', 'scenes') == data.n_scenes
         assert status.get('/learner', 'received') == data.n_demos
-        assert status.get('/learner', 'iteration') >= seen
-        assert graph.spin_until(lambda: status.get('/learner', 'iteration') > seen, 120)
+        resumed = status.get('/learner', 'iteration')
+        assert resumed >= seen
+        # An iteration trained after the restart: on all the journal's demonstrations.
+        assert graph.spin_until(lambda: status.get('/learner', 'iteration') > resumed, 120)
         assert status.get('/learner', 'demonstrations') == data.n_demos
     finally:
         if learner.poll() is None:
