@@ -161,6 +161,10 @@ def test_augmented_costs_are_numpys_maximum_of_the_difference_bit_for_bit():
             got = augmented_costs(costs, margins, scene, floor)
             assert got.dtype == expected.dtype
             np.testing.assert_array_equal(got, expected)
+    with pytest.raises(IndexError, match='demo_scene must lie'):
+        augmented_costs(costs, margins, np.full(30, 7), 0.1)
+    with pytest.raises(ValueError, match='must be'):
+        augmented_costs(costs, margins[:, :8], scene, 0.1)
 
 
 def test_loss_augmented_plans_made_a_few_maps_at_a_time_are_the_batch_plans():
@@ -792,6 +796,8 @@ def test_path_distances_equal_a_dense_numpy_computation():
     mean, hausdorff = path_distances(np.array([[3.0, 4.0]]), np.array([[0.0, 0.0], [0.0, 8.0]]))
     assert hausdorff == pytest.approx(5.0)
     assert mean == pytest.approx(0.5 * (3.0 + (20.0 + 4.5 * math.log(9.0)) / 8.0), abs=0.03)
+    with pytest.raises(ValueError, match='at least one point'):
+        path_distances(np.empty((0, 2)), np.array([[0.0, 0.0], [1.0, 1.0]]))
 
 
 def test_invalid_settings_are_refused():

@@ -175,8 +175,16 @@ def augmented_costs(costs: np.ndarray, margins: np.ndarray, demo_scene: np.ndarr
     """
     costs = np.asarray(costs)
     margins = np.asarray(margins)
+    demo_scene = np.asarray(demo_scene, dtype=np.int64)
+    # The kernel reads unchecked: numpy's IndexError and broadcasting errors, here.
+    if costs.ndim != 3 or margins.ndim != 3 or costs.shape[1:] != margins.shape[1:] \
+            or demo_scene.shape != margins.shape[:1]:
+        raise ValueError(f'costs {costs.shape}, margins {margins.shape} and demo_scene '
+                         f'{demo_scene.shape} must be [N, H, W], [D, H, W] and [D]')
+    if len(demo_scene) and (demo_scene.min() < 0 or demo_scene.max() >= len(costs)):
+        raise IndexError(f'demo_scene must lie in [0, {len(costs)})')
     out = np.empty(margins.shape, dtype=np.result_type(costs.dtype, margins.dtype))
-    _augment_into(costs, margins, np.asarray(demo_scene, dtype=np.int64), float(floor), out)
+    _augment_into(costs, margins, demo_scene, float(floor), out)
     return out
 
 

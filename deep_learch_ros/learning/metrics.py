@@ -17,6 +17,8 @@ from ..worlds.occupancy import OCCUPIED
 def resample(path: np.ndarray, step: float = 0.25) -> np.ndarray:
     """Return points [m, 2] every ``step`` cells along the polyline ``path`` [n, 2]."""
     n = path.shape[0]
+    if n == 0:
+        raise ValueError('a path has at least one point')
     if n == 1:
         return path.copy()
     along = np.empty(n)         # arc length at each vertex
