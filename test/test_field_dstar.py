@@ -376,11 +376,12 @@ def test_a_search_stopped_early_gives_the_full_search_path(stop_margin):
     Compared with extraction on the values of a search run to the end, on random
     maps with obstacles; a margin of 0 forces the check-and-finish branch often.
     """
-    from deep_learch_ros.planning.field_dstar import _extract, _plan_alone, search_values
+    from deep_learch_ros.planning.field_dstar import _extract, _plan_in, search_values
     compared = 0
-    for _, padded, start, goal in walled_problems(np.random.default_rng(7), 25, 12, 40, 0.35):
+    for n, padded, start, goal in walled_problems(np.random.default_rng(7), 25, 12, 40, 0.35):
         out = np.empty((20000, 2))
-        k, value, _, status = _plan_alone(padded, *start, *goal, out, stop_margin)
+        k, value, _, status = _plan_in(np.ascontiguousarray(padded[1:-1, 1:-1]), *start,
+                                       *goal, out, *Workspace().buffers(n, n), stop_margin)
         full = np.empty((20000, 2))
         k_full, value_full, status_full = _extract(padded, search_values(padded, *goal),
                                                    *start, *goal, full)
@@ -468,6 +469,24 @@ def test_a_search_resumed_at_a_larger_margin_equals_one_run_to_it():
         np.testing.assert_array_equal(c1, c2)
         np.testing.assert_array_equal(v1, v2)
         assert (s1, k1) == (s2, k2)
+
+
+def test_a_batch_path_longer_than_its_buffer_is_planned_again_whole():
+    """A serpentine path outgrows a batch's path buffer: the rerun gives plan()'s path."""
+    from deep_learch_ros.planning.field_dstar import _path_capacity
+    n = 24
+    rng = np.random.default_rng(0)
+    cost = rng.uniform(1, 9, (n, n))
+    for r in range(1, n, 2):            # walls across, the gap at alternate ends
+        cost[r, :] = np.inf
+        cost[r, n - 1 if (r // 2) % 2 == 0 else 0] = rng.uniform(1, 9)
+    single = plan(cost, (0.5, 0.5), (0.5, n - 0.5))
+    assert len(single.path) > _path_capacity(n, n)
+    assert single.cost == pytest.approx(path_cost(cost, single.path))
+    batch = plan_many(np.stack([cost, cost]), [(0.5, 0.5)] * 2, [(0.5, n - 0.5)] * 2)
+    for b in range(2):
+        np.testing.assert_array_equal(batch.path(b), single.path)
+        assert (batch.costs[b], batch.values[b]) == (single.cost, single.value)
 
 
 def test_a_workspace_kept_between_plans_changes_no_plan():

@@ -306,9 +306,10 @@ class Workspace:
     their pages fault in again every time (224 faults a 128x128 plan); a
     workspace passed to :func:`plan` keeps them, and remakes them only when the
     map's shape changes. One per thread: two plans at once must not share one.
-    Python holds only the three flat buffers (numba makes the views), since a
-    tuple of arrays returned from numba's cache can fail to unbox (see
-    :func:`_plan_alone`).
+    Python holds only the three flat buffers (numba makes the views): the tuple
+    :func:`new_workspace` returns, called from Python and loaded from numba's cache
+    after a batch had compiled it, failed to unbox ("descr is NULL" in numba 0.68's
+    array boxing), and ``deep-learch train`` crashed on its first winding path.
     """
 
     def __init__(self):
@@ -993,22 +994,12 @@ def _plan_one(padded, sx, sy, gx, gy, out, work, stop_margin):
 
 
 @numba.njit(cache=True, nogil=True)
-def _plan_alone(padded, sx, sy, gx, gy, out, stop_margin):
-    """
-    :func:`_plan_one` with a workspace of its own: what Python calls.
-
-    Python never holds a workspace: ``new_workspace`` called from Python, loaded from
-    numba's cache after a batch had compiled it, failed to return its tuple ("descr is
-    NULL" in numba 0.68's array boxing): ``deep-learch train`` crashed on its first
-    winding path after this file changed, and the next ``plan`` after a batch did too.
-    """
-    work = new_workspace(padded.shape[0] - 2, padded.shape[1] - 2)
-    return _plan_one(padded, sx, sy, gx, gy, out, work, stop_margin)
-
-
-@numba.njit(cache=True, nogil=True)
 def _plan_in(cost, sx, sy, gx, gy, out, floats, ints, flags, stop_margin):
-    """:func:`_plan_one` on ``cost`` [H, W] in a :class:`Workspace`'s buffers."""
+    """
+    :func:`_plan_one` on ``cost`` [H, W] in a :class:`Workspace`'s buffers: what Python calls.
+
+    ``cost`` C-contiguous float64; the padded map is made in the workspace.
+    """
     h, w = cost.shape
     padded = _padded_view(floats, h, w)
     padded[:] = np.inf
@@ -1220,9 +1211,9 @@ def plan_validated(costs, starts, goals, map_index, chunk: int = 1024,
             if status[b] == BUFFER_FULL:
                 # A winding path: rerun alone with a buffer that always fits.
                 big = np.empty((_max_path_points(h, w), 2))
-                n, values[b], path_costs[b], status[b] = _plan_alone(
-                    pad_cost(costs[map_index[b]]), starts[b, 0], starts[b, 1],
-                    goals[b, 0], goals[b, 1], big, STOP_MARGIN)
+                n, values[b], path_costs[b], status[b] = _plan_in(
+                    costs[map_index[b]], starts[b, 0], starts[b, 1], goals[b, 0],
+                    goals[b, 1], big, *Workspace().buffers(h, w), STOP_MARGIN)
                 paths.append(big[:n].copy())
             else:
                 paths.append(out[k, :n_points[k]].copy())
@@ -1270,7 +1261,7 @@ def plan(cost, start, goal, workspace: Workspace | None = None) -> Plan:
     s = _validate_points([start], cost[None], _ONE_MAP, 'start')[0]
     g = _validate_points([goal], cost[None], _ONE_MAP, 'goal')[0]
     h, w = cost.shape
-    floats, ints, flags = (workspace or Workspace()).buffers(h, w)
+    floats, ints, flags = (Workspace() if workspace is None else workspace).buffers(h, w)
     out = np.empty((_path_capacity(h, w), 2))
     n, value, path_cost_, status = _plan_in(cost, *s, *g, out, floats, ints, flags,
                                             STOP_MARGIN)

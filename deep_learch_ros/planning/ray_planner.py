@@ -138,7 +138,7 @@ class RayPlanner:
         """Return the cluster's CPUs."""
         return int(self.ray.cluster_resources().get('CPU', 1))
 
-    def chunk_size(self, total: int, cells: int = 1) -> int:
+    def chunk_size(self, total: int, cells: int) -> int:
         """
         Return the problems a task for a batch of ``total`` on maps of ``cells`` cells.
 
