@@ -11,9 +11,9 @@ shared, noisy machine the ratio then holds where two separate runs drift apart.
 The two go first in turn (the one timed second measured up to 1.2x slower, whichever
 it was). AFTER_TREE defaults to this checkout. One core (numba's threads set to 1).
 
-Problems: corner to corner on random 1..10 costs (128x128 and 256x256, the case of
-bench/planner.py), random pairs on a random 1..9 128x128 map (GetPlan's bench map)
-and random pairs on a uniform 96x96 map. Prints medians and after / before.
+Problems: corner to corner on random 1..10 costs (64x64, the batch's, 128x128 and
+256x256: the cases of bench/planner.py), random pairs on a random 1..9 128x128 map
+(GetPlan's bench map) and random pairs on a uniform 96x96 map. Prints medians and after / before.
 """
 
 import argparse
@@ -42,7 +42,7 @@ def load_planning(tree: str, name: str, into: str):
 def problems(rng, pairs: int, repeats: int):
     """Return [(label, [(cost, start, goal)], nodes or None)]: the cases timed."""
     cases = []
-    for size in (128, 256):
+    for size in (64, 128, 256):
         cost = rng.uniform(1.0, 10.0, (size, size))
         cases.append((f'{size}x{size} corner to corner, ns a node',
                       [(cost, (0, 0), (size, size))] * repeats, (size + 1) ** 2))

@@ -635,6 +635,78 @@ def test_the_bucket_queue_gives_the_heaps_values_bit_for_bit():
     assert not chose
 
 
+def field_dstar_fixed_point(cost, goal, values):
+    """
+    Each node's value recomputed from its neighbours' by the paper's rule, in Python.
+
+    Dijkstra's order closes a node after every neighbour of lower value, so its value
+    is the least of the goal's segment (within the seeded window) and, over its 8
+    pairs, :func:`compute_cost` (tested above by brute force) with each neighbour's
+    value where it is lower than the node's, else ``inf``. ``values``: the search's,
+    padded with ``inf`` to [H + 3, W + 3]; returns the node values this rule gives,
+    [H + 1, W + 1] (``inf`` at the closed corners).
+    """
+    from deep_learch_ros.planning.field_dstar import (_CELL_B, _CELL_C, _S1, _S2,
+                                                      SEED_RADIUS)
+    from deep_learch_ros.planning.geometry import pad_cost, segment_cost
+    h, w = cost.shape
+    padded = pad_cost(cost)
+    pinched = closed_corners(cost)
+    gx, gy = goal
+    out = np.full((h + 1, w + 1), np.inf)
+    for i in range(h + 1):
+        for j in range(w + 1):
+            if pinched[i, j]:
+                continue
+            own = values[i + 1, j + 1]
+            best = np.inf
+            if abs(j - gx) <= SEED_RADIUS and abs(i - gy) <= SEED_RADIUS:
+                best = segment_cost(padded, float(j), float(i), gx, gy)
+            for k in range(8):
+                g1 = values[i + _S1[k, 0] + 1, j + _S1[k, 1] + 1]
+                g2 = values[i + _S2[k, 0] + 1, j + _S2[k, 1] + 1]
+                c = padded[i + _CELL_C[k, 0] + 1, j + _CELL_C[k, 1] + 1]
+                b = padded[i + _CELL_B[k, 0] + 1, j + _CELL_B[k, 1] + 1]
+                v, _, _ = compute_cost(g1 if g1 < own else np.inf, g2 if g2 < own else np.inf,
+                                       c, b)
+                best = min(best, v)
+            out[i, j] = best
+    return out
+
+
+def test_every_value_is_the_papers_rule_over_its_lower_neighbours_bit_for_bit():
+    """
+    The search's values against :func:`field_dstar_fixed_point`, exactly.
+
+    The search evaluates at each node's closing only the candidates it makes new;
+    this recomputes every pair whole. Random maps with obstacles and diagonal walls,
+    costs from 1.2:1 to 200:1 and integer ones (ties), goals on nodes and off them.
+    """
+    rng = np.random.default_rng(17)
+    reached = 0
+    for trial in range(24):
+        h, w = (int(v) for v in rng.integers(4, 22, 2))
+        if trial % 3 == 2:
+            cost = rng.integers(1, 4, (h, w)).astype(float)
+        else:
+            cost = rng.uniform(1.0, float(rng.choice([1.2, 10.0, 200.0])), (h, w))
+        cost[rng.random((h, w)) < rng.choice([0.0, 0.15, 0.3])] = np.inf
+        if trial % 4 == 1:
+            n = min(h, w)
+            cost[np.arange(n), n - 1 - np.arange(n)] = np.inf
+        goal = rng.uniform(0, [w, h])
+        if trial % 2:
+            goal = np.floor(goal)
+        if not touching_free_cells(cost, *goal) or (goal == np.round(goal)).all() \
+                and closed_corners(cost)[int(goal[1]), int(goal[0])]:
+            continue
+        values = value_function(cost, goal)
+        expected = field_dstar_fixed_point(cost, goal, np.pad(values, 1, constant_values=np.inf))
+        np.testing.assert_array_equal(values, expected)
+        reached += int(np.isfinite(expected).sum())
+    assert reached > 2000
+
+
 def test_the_focused_single_plan_closes_fewer_nodes_on_open_ground():
     """On a uniform map a short plan's search stops after a fraction of the nodes."""
     from deep_learch_ros.planning.field_dstar import (_extract, _finite_range, _search_begin,

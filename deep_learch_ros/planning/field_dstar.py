@@ -467,6 +467,94 @@ def _bucket_pop(items, links, buckets, slot):
 
 
 @numba.njit(cache=True, nogil=True)
+def _neighbour_offsets(nw):
+    """
+    Flat offsets for updating the neighbours of a node just closed (row stride ``nw``).
+
+    The node lies in direction d of its neighbour s at ``node = s + dir_off[d]``;
+    d belongs to s's pairs k = d - 1 and d (mod 8). For q = 0, 1 and k the
+    q-th of them, entry ``2 d + q`` of the others holds, relative to s, the pair's
+    other node (its diagonal one s2 if d is an axis, its axis one s1 if d is a
+    diagonal), its cell c and its cell b. Returns (dir_off [8], other [16], c [16],
+    b [16]), int64.
+    """
+    dir_off = np.empty(8, dtype=np.int64)
+    other_off = np.empty(16, dtype=np.int64)
+    c_off = np.empty(16, dtype=np.int64)
+    b_off = np.empty(16, dtype=np.int64)
+    for d in range(8):
+        dir_off[d] = _DIRS[d, 0] * nw + _DIRS[d, 1]
+        for q in range(2):
+            k = (d + 7) % 8 if q == 0 else d
+            far = _S2[k] if d % 2 == 0 else _S1[k]
+            other_off[2 * d + q] = far[0] * nw + far[1]
+            c_off[2 * d + q] = _CELL_C[k, 0] * nw + _CELL_C[k, 1]
+            b_off[2 * d + q] = _CELL_B[k, 0] * nw + _CELL_B[k, 1]
+    return dir_off, other_off, c_off, b_off
+
+
+@numba.njit(cache=True, nogil=True)
+def _crossing(best, g1, g2, c, b):
+    """Return the lesser of ``best`` and compute_cost's crossing of c (kinds 3, 4; g1 > g2)."""
+    e = min(g1 - g2, b)
+    if 2.0 * e * e < c * c:
+        v = math.sqrt(c * c - e * e) + e + g2
+        if v < best:
+            return v
+    return best
+
+
+# A neighbour s's key is the least of every candidate of :func:`compute_cost` over its
+# pairs, each evaluated as the pair's nodes close. When a node closes, only the
+# candidates that involve it are new, so the search evaluates those alone (the key,
+# the least of the same values, is the same bit for bit; fewer loads and branches:
+# 0.77 of the time of evaluating both pairs whole, docs/results/planner.md):
+# * the node is s's axis neighbour s1 (both pairs share the edge s-s1, their cells c
+#   and b swapped): the axis move, and in each pair whose diagonal node s2 closed
+#   before with g2 < g1, the crossing with f = g1 - g2 < b. With f >= b the crossing
+#   runs along the edge by b (kind 4) and does not involve g1: it was counted when
+#   s2 closed;
+# * the node is s's diagonal neighbour s2 (both pairs cross the same cell c): the
+#   diagonal move, and each pair's crossing where g1 > g2, with s1 not closed yet
+#   too (g1 = inf: the run along the edge, kind 4).
+# Every crossing costs at least c + g2 (r + e >= c), which skips most of them.
+@numba.njit(cache=True, nogil=True)
+def axis_candidates(best, g1, c, b, g2, g2_other):
+    """
+    Return ``best`` lowered by the candidates s's axis neighbour closing at ``g1`` makes.
+
+    ``c``, ``b``: the cells beside the edge s-s1 (pair k's c and b, pair k's other
+    pair's b and c); ``g2``, ``g2_other``: the two pairs' diagonal values (``inf``
+    where not closed). Scalars only: the same helper taking the search's arrays
+    ran the search 1.6x slower, inlined or not.
+    """
+    best = min(best, min(c, b) + g1)
+    if g2 < g1 and g1 - g2 < b and c + g2 < best:
+        best = _crossing(best, g1, g2, c, b)
+    if g2_other < g1 and g1 - g2_other < c and b + g2_other < best:
+        best = _crossing(best, g1, g2_other, b, c)
+    return best
+
+
+@numba.njit(cache=True, nogil=True)
+def diagonal_candidates(best, g2, c, g1, b, g1_other, b_other):
+    """
+    Return ``best`` lowered by the candidates s's diagonal neighbour closing at ``g2`` makes.
+
+    ``c``: the cell both pairs cross; ``g1``, ``b`` and ``g1_other``, ``b_other``:
+    each pair's axis value (``inf`` where not closed) and its cell b. The caller
+    skips the call where ``c + g2 >= best`` (nothing here can win then).
+    """
+    best = min(best, c * SQRT2 + g2)
+    if c + g2 < best:
+        if g1 > g2:
+            best = _crossing(best, g1, g2, c, b)
+        if g1_other > g2:
+            best = _crossing(best, g1_other, g2, c, b_other)
+    return best
+
+
+@numba.njit(cache=True, nogil=True)
 def _search_expand(padded, work, size, sx, sy, margin, start_key):
     """
     Expand nodes in order of key; returns (queue size left (0: exhausted), start key).
@@ -495,21 +583,7 @@ def _search_expand(padded, work, size, sx, sy, margin, start_key):
     used = int(queue[3])
     r0, r1, c0, c1 = _touching_cells(sx, sy, h, w)
 
-    # Flat offsets: node neighbours by direction, and per pair its nodes and
-    # cells (node s at padded (I, J) has cell (I + dr, J + dc) at s + dr nw + dc).
-    dir_off = np.empty(8, dtype=np.int64)
-    for m in range(8):
-        dir_off[m] = _DIRS[m, 0] * nw + _DIRS[m, 1]
-    s1_off = np.empty(8, dtype=np.int64)
-    s2_off = np.empty(8, dtype=np.int64)
-    c_off = np.empty(8, dtype=np.int64)
-    b_off = np.empty(8, dtype=np.int64)
-    for k in range(8):
-        s1_off[k] = _S1[k, 0] * nw + _S1[k, 1]
-        s2_off[k] = _S2[k, 0] * nw + _S2[k, 1]
-        c_off[k] = _CELL_C[k, 0] * nw + _CELL_C[k, 1]
-        b_off[k] = _CELL_B[k, 0] * nw + _CELL_B[k, 1]
-
+    dir_off, other_off, c_off, b_off = _neighbour_offsets(nw)
     while size > 0:
         if mask == 0:
             if heap_keys[0] > limit:
@@ -529,42 +603,52 @@ def _search_expand(padded, work, size, sx, sy, margin, start_key):
         if closed[node]:
             continue
         closed[node] = True
-        value[node] = key[node]
+        g = key[node]
+        value[node] = g
         if start_key == np.inf and margin < np.inf:
             ni = node // nw
             nj = node - ni * nw
             if r0 <= ni - 1 <= r1 + 1 and c0 <= nj - 1 <= c1 + 1:
                 start_key = k_top
                 limit = k_top + margin
-        for m in range(8):
-            s = node - dir_off[m]
-            if closed[s]:
-                continue
-            best = key[s]
-            for q in range(2):
-                k = (m + 7) % 8 if q == 0 else m
-                g1 = value[s + s1_off[k]]
-                g2 = value[s + s2_off[k]]
-                c = cells[s + c_off[k]]
-                b = cells[s + b_off[k]]
-                # A bound on every move of the pair: the axis move costs min(c, b)
-                # + g1, the others at least c + g2 (r + e >= c in compute_cost).
-                # Skip the pair when that cannot beat the key.
-                if min(min(c, b) + g1, c + g2) >= best:
-                    continue
-                v, _, _ = compute_cost(g1, g2, c, b)
-                if v < best:
-                    best = v
-            if best < key[s]:
-                key[s] = best
-                if mask == 0:
-                    size = _heap_push(heap_keys, heap_items, size, best + ahead[s], s)
-                else:
-                    # Not below the current bucket (the bound keeps it above; should
-                    # rounding not, the entry waits in the current bucket, not lost).
-                    slot = max(int((best + ahead[s]) / width), current) & mask
-                    used = _bucket_push(heap_items, links, buckets, used, slot, s)
-                    size += 1
+        # Each open neighbour s gets the candidates of its two pairs that the node's
+        # closing makes new (see axis_candidates): the axis neighbour of direction a,
+        # then the diagonal one of a + 1, in the directions' order (the queue's order,
+        # and so where a search stops, depends on it). The queueing is written out
+        # twice: a helper taking the queue's arrays ran the search 1.6x slower, and
+        # one loop over the 8 directions with a branch for the kind 1.05x.
+        for a in range(0, 8, 2):
+            s = node - dir_off[a]
+            if not closed[s]:
+                e = 2 * a
+                best = axis_candidates(key[s], g, cells[s + c_off[e]], cells[s + b_off[e]],
+                                       value[s + other_off[e]], value[s + other_off[e + 1]])
+                if best < key[s]:
+                    key[s] = best
+                    if mask == 0:
+                        size = _heap_push(heap_keys, heap_items, size, best + ahead[s], s)
+                    else:
+                        # Not below the current bucket (the bound keeps it above; should
+                        # rounding not, the entry waits in the current bucket, not lost).
+                        slot = max(int((best + ahead[s]) / width), current) & mask
+                        used = _bucket_push(heap_items, links, buckets, used, slot, s)
+                        size += 1
+            s = node - dir_off[a + 1]
+            e = 2 * a + 2
+            if not closed[s] and cells[s + c_off[e]] + g < key[s]:
+                best = diagonal_candidates(key[s], g, cells[s + c_off[e]],
+                                           value[s + other_off[e]], cells[s + b_off[e]],
+                                           value[s + other_off[e + 1]], cells[s + b_off[e + 1]])
+                if best < key[s]:
+                    key[s] = best
+                    if mask == 0:
+                        size = _heap_push(heap_keys, heap_items, size, best + ahead[s], s)
+                    else:
+                        # Not below the current bucket (the bound keeps it above; should
+                        # rounding not, the entry waits in the current bucket, not lost).
+                        slot = max(int((best + ahead[s]) / width), current) & mask
+                        used = _bucket_push(heap_items, links, buckets, used, slot, s)
+                        size += 1
     queue[2] = current
     queue[3] = used
     return 0, start_key
