@@ -551,6 +551,47 @@ def test_the_lookahead_floor_is_below_every_point_value():
     assert checked == 6000 and tight > 100
 
 
+def test_the_pruned_lookahead_decides_as_the_whole_one_bit_for_bit():
+    """
+    ``_point_value_below`` gives the move the lookahead takes exactly where it wins.
+
+    Against :func:`_point_value` (the least of every move's score) at random points,
+    with steps and thresholds about the sum: below the threshold the two sums are
+    equal, bit for bit; elsewhere the pruned one is not below it either.
+    """
+    from deep_learch_ros.planning.field_dstar import (_point_value, _point_value_below,
+                                                      search_values)
+    from deep_learch_ros.planning.geometry import pad_cost
+    rng = np.random.default_rng(9)
+    cand, corners = np.empty((32, 4)), np.empty((3, 3))
+    wins = losses = 0
+    for _ in range(30):
+        n = int(rng.integers(6, 20))
+        cost = random_map(rng, n, n, 0.2, high=float(rng.choice([2.0, 10.0, 100.0])))
+        padded = pad_cost(cost)
+        goal = free_nodes(cost)[0] + rng.uniform(0, 1, 2) * (rng.random() < 0.5)
+        goal = np.minimum(goal, n)
+        values = search_values(padded, *goal)
+        for _ in range(200):
+            q = rng.uniform(0, n, 2)
+            axis = rng.integers(0, 3)            # on a vertical or horizontal edge, or not
+            if axis < 2:
+                q[axis] = np.floor(q[axis])
+            whole = _point_value(padded, values, *q, *goal, cand, corners)
+            if whole == np.inf:
+                continue
+            step = rng.uniform(0.0, 3.0)
+            best = (step + whole) * rng.uniform(0.9, 1.1)
+            pruned = _point_value_below(padded, values, *q, *goal, step, best)
+            if step + whole < best:
+                assert step + pruned == step + whole
+                wins += 1
+            else:
+                assert step + pruned >= best
+                losses += 1
+    assert wins > 1000 and losses > 1000
+
+
 def _closed_values(padded, start, goal, focus):
     """Run one search to the end in key order value + focus * distance to start."""
     from deep_learch_ros.planning.field_dstar import (_finite_range, _search_begin,

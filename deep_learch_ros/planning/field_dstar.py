@@ -786,6 +786,72 @@ def _point_value(padded, values, qx, qy, gx, gy, cand, corners):
     return best
 
 
+
+@numba.njit(cache=True, nogil=True)
+def _point_value_below(padded, values, qx, qy, gx, gy, step, best):
+    """
+    :func:`_point_value` at q where ``step`` plus it can be below ``best``, else ``inf``.
+
+    What extraction's lookahead needs: it takes a move costing ``step`` to q only if
+    ``step + value(q) < best``. The same moves and scores as
+    :func:`_moves_from_point` (so the same value, bit for bit, where it counts), but
+    each corner once (the cells' edges name it up to four times), no positions, and
+    a move is skipped where ``step`` plus a lower bound on its score is not below
+    ``best``: a corner's score is its segment's cost plus its value, at least the
+    value; a point inside an edge scores its segment plus a value between the edge's
+    ends', at least the lesser less rounding. A skipped move cannot be the one that
+    wins (float addition is monotone). Measured 550 ns a call for
+    :func:`_point_value` on a 64x64 map; this skips most corners' segments.
+    """
+    if qx == gx and qy == gy:
+        return 0.0
+    if _is_node(qx, qy):
+        return values[int(qy) + 1, int(qx) + 1]
+    h = padded.shape[0] - 2
+    w = padded.shape[1] - 2
+    low = np.inf
+    if _near_goal(qx, qy, gx, gy) and step + 0.0 < best:
+        low = segment_cost(padded, qx, qy, gx, gy) + 0.0
+    r0, r1, c0, c1 = _touching_cells(qx, qy, h, w)
+    for i in range(r0, r1 + 2):
+        for j in range(c0, c1 + 2):
+            g = values[i + 1, j + 1]
+            if step + g < best:
+                low = min(low, segment_cost(padded, qx, qy, float(j), float(i)) + g)
+    for r in range(r0, r1 + 1):
+        for c in range(c0, c1 + 1):
+            cost = padded[r + 1, c + 1]
+            if cost == np.inf:
+                continue
+            for e in range(4):
+                if e == 0:
+                    ai, aj, bi, bj = r, c, r, c + 1
+                elif e == 1:
+                    ai, aj, bi, bj = r + 1, c, r + 1, c + 1
+                elif e == 2:
+                    ai, aj, bi, bj = r, c, r + 1, c
+                else:
+                    ai, aj, bi, bj = r, c + 1, r + 1, c + 1
+                ga = values[ai + 1, aj + 1]
+                gb = values[bi + 1, bj + 1]
+                # ga + t (gb - ga) rounds to no less than the lesser end by more than
+                # 2^-50 of the greater (a relative error of a few units in the last place).
+                if not (ga < np.inf and gb < np.inf
+                        and step + (min(ga, gb) - 2.0 ** -50 * max(ga, gb)) < best):
+                    continue
+                ax, ay, bx, by = float(aj), float(ai), float(bj), float(bi)
+                ex = bx - ax
+                ey = by - ay
+                t0 = (qx - ax) * ex + (qy - ay) * ey
+                d = abs((qx - ax) * ey - (qy - ay) * ex)
+                k = gb - ga
+                if d > 0.0 and abs(k) < cost:
+                    t = t0 - k * d / math.sqrt(cost * cost - k * k)
+                    if 0.0 < t < 1.0:
+                        move = cost * math.sqrt(d * d + (t - t0) * (t - t0))
+                        low = min(low, move + (ga + t * k))
+    return low
+
 @numba.njit(cache=True, nogil=True)
 def _value_floor(values, qx, qy, gx, gy):
     """
@@ -831,7 +897,6 @@ def extract_path(padded, values, sx, sy, gx, gy, out):
     w = padded.shape[1] - 2
     cap = out.shape[0]
     cand = np.empty((32, 4))
-    ahead = np.empty((32, 4))
     corners = np.empty((3, 3))
     # Nodes the path has passed: never moved to again, so the path cannot cycle
     # between nodes whose interpolated values the lookahead does not confirm.
@@ -890,7 +955,8 @@ def extract_path(padded, values, sx, sy, gx, gy, out):
                     step_cost = c * math.sqrt(1.0 + t * t)
                     if step_cost + _value_floor(values, x, y, gx, gy) >= best:
                         continue        # cannot beat the best move so far
-                    v = step_cost + _point_value(padded, values, x, y, gx, gy, ahead, corners)
+                    v = step_cost + _point_value_below(padded, values, x, y, gx, gy, step_cost,
+                                                       best)
                     if v < best:
                         best = v
                         qx, qy, q2x, q2y = x, y, np.nan, np.nan
@@ -913,7 +979,8 @@ def extract_path(padded, values, sx, sy, gx, gy, out):
                 elif cand[m, 3] + _value_floor(values, x, y, gx, gy) >= best:
                     continue            # cannot beat the best move so far
                 else:
-                    v = cand[m, 3] + _point_value(padded, values, x, y, gx, gy, ahead, corners)
+                    v = cand[m, 3] + _point_value_below(padded, values, x, y, gx, gy, cand[m, 3],
+                                                        best)
                 if v < best:
                     best = v
                     qx = x
