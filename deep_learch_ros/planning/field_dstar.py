@@ -786,7 +786,6 @@ def _point_value(padded, values, qx, qy, gx, gy, cand, corners):
     return best
 
 
-
 @numba.njit(cache=True, nogil=True)
 def _point_value_below(padded, values, qx, qy, gx, gy, step, best):
     """
@@ -851,6 +850,7 @@ def _point_value_below(padded, values, qx, qy, gx, gy, step, best):
                         move = cost * math.sqrt(d * d + (t - t0) * (t - t0))
                         low = min(low, move + (ga + t * k))
     return low
+
 
 @numba.njit(cache=True, nogil=True)
 def _value_floor(values, qx, qy, gx, gy):
