@@ -1130,6 +1130,7 @@ def _focus_pays(padded, sx, sy, gx, gy):
     far_y = max(gy, padded.shape[0] - 2 - gy)
     return far_x * far_x + far_y * far_y > (sx - gx) ** 2 + (sy - gy) ** 2
 
+
 @numba.njit(cache=True, nogil=True)
 def _plan_one(padded, sx, sy, gx, gy, out, work, stop_margin):
     """
