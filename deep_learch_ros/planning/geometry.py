@@ -43,13 +43,27 @@ def validate_cost(cost) -> np.ndarray:
             f'a cost map is a non-empty 2D array of numbers, got shape {arr.shape} '
             f'dtype {arr.dtype}')
     arr = np.ascontiguousarray(arr, dtype=np.float64)
-    if not (arr > 0).all():             # one pass: NaN fails it too
+    if _count_not_positive(arr.reshape(-1)):        # NaN is not positive either
         if np.isnan(arr).any():
             raise InvalidCostMapError('the cost map has NaN entries')
         raise InvalidCostMapError(
             f'costs must be positive (inf for obstacles); the smallest is {arr.min()}')
     return arr
 
+
+@numba.njit(cache=True, nogil=True)
+def _count_not_positive(flat):
+    """
+    Count the entries of ``flat`` [N] that are not above 0 (NaN among them).
+
+    One pass with no temporary: numpy's ``(arr > 0).all()`` wrote a bool array as
+    large as the maps, whose first touch cost 0.22 s on 16,000 maps of 64x64
+    (the batch benchmark's), against 0.06 s for a second call.
+    """
+    bad = 0
+    for i in range(flat.shape[0]):
+        bad += not (flat[i] > 0.0)
+    return bad
 
 def pad_cost(cost: np.ndarray) -> np.ndarray:
     """Return ``cost`` [H, W] as float64 [H + 2, W + 2] with an ``inf`` border."""
