@@ -588,7 +588,7 @@ def _search_expand(padded, work, size, sx, sy, margin, start_key):
         if mask == 0:
             if heap_keys[0] > limit:
                 return size, start_key
-            k_top, node, size = _heap_pop(heap_keys, heap_items, size)
+            _, node, size = _heap_pop(heap_keys, heap_items, size)
         else:
             current = _bucket_next(buckets, current, mask)
             if current * width > limit:
@@ -597,9 +597,8 @@ def _search_expand(padded, work, size, sx, sy, margin, start_key):
                 return size, start_key
             node = _bucket_pop(heap_items, links, buckets, current & mask)
             size -= 1
-            # A node's first entry out of the buckets is its least: its present key.
-            k_top = key[node] + ahead[node]
-        # A node's entries after its first (smallest key) are stale: skipped here.
+        # A node's entries after its first (smallest key, its present one) are
+        # stale: skipped here.
         if closed[node]:
             continue
         closed[node] = True
@@ -610,8 +609,8 @@ def _search_expand(padded, work, size, sx, sy, margin, start_key):
         if start_key == np.inf and margin < np.inf and near_rows[0] <= node < near_rows[1]:
             nj = node % nw
             if c0 <= nj - 1 <= c1 + 1:
-                start_key = k_top
-                limit = k_top + margin
+                start_key = g + ahead[node]         # the node's key
+                limit = start_key + margin
         # Each open neighbour s gets the candidates of its two pairs that the node's
         # closing makes new (see axis_candidates): the axis neighbour of direction a,
         # then the diagonal one of a + 1, in the directions' order (the queue's order,
