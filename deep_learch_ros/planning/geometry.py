@@ -65,6 +65,7 @@ def _count_not_positive(flat):
         bad += not (flat[i] > 0.0)
     return bad
 
+
 def pad_cost(cost: np.ndarray) -> np.ndarray:
     """Return ``cost`` [H, W] as float64 [H + 2, W + 2] with an ``inf`` border."""
     h, w = cost.shape
