@@ -748,6 +748,26 @@ def test_every_value_is_the_papers_rule_over_its_lower_neighbours_bit_for_bit():
     assert reached > 2000
 
 
+def test_a_plan_runs_in_dijkstras_order_where_no_corner_lies_beyond_its_start():
+    """
+    A*'s order only where some corner of the map is farther from the goal than the start.
+
+    Corner to corner (the batch benchmark's problems) nothing lies beyond the start and
+    the focus would only cost; a start near the goal leaves most of the map beyond it.
+    """
+    from deep_learch_ros.planning.field_dstar import _focus_pays
+    from deep_learch_ros.planning.geometry import pad_cost
+    square, wide = pad_cost(np.ones((64, 64))), pad_cost(np.ones((20, 60)))
+    assert not _focus_pays(square, 0.0, 0.0, 64.0, 64.0)
+    assert not _focus_pays(square, 64.0, 0.0, 0.0, 64.0)
+    assert _focus_pays(square, 1.0, 0.0, 64.0, 64.0)         # (0, 0) is farther
+    assert _focus_pays(square, 40.0, 40.0, 32.0, 32.0)
+    # On a 60x20 map from (60, 20) to (0, 10): the farthest corners are (60, 0) and
+    # (60, 20), as far as the start; from (59, 20) one of them is farther.
+    assert not _focus_pays(wide, 60.0, 20.0, 0.0, 10.0)
+    assert _focus_pays(wide, 59.0, 20.0, 0.0, 10.0)
+
+
 def test_the_focused_single_plan_closes_fewer_nodes_on_open_ground():
     """On a uniform map a short plan's search stops after a fraction of the nodes."""
     from deep_learch_ros.planning.field_dstar import (_extract, _finite_range, _search_begin,
