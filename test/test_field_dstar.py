@@ -748,6 +748,20 @@ def test_every_value_is_the_papers_rule_over_its_lower_neighbours_bit_for_bit():
     assert reached > 2000
 
 
+def test_the_cost_range_is_numpys_least_and_greatest_finite_cost():
+    """``_finite_range`` (four lanes and a tail) against numpy, sizes not multiples of 4."""
+    from deep_learch_ros.planning.field_dstar import _finite_range
+    from deep_learch_ros.planning.geometry import pad_cost
+    rng = np.random.default_rng(23)
+    for shape in [(1, 1), (1, 2), (3, 3), (7, 5), (2, 9), (64, 64)]:
+        for fraction in (0.0, 0.3, 0.9, 1.0):
+            cost = rng.uniform(0.5, 9.0, shape)
+            cost[rng.random(shape) < fraction] = np.inf
+            finite = cost[np.isfinite(cost)]
+            expected = (finite.min(), finite.max()) if finite.size else (0.0, 0.0)
+            assert _finite_range(pad_cost(cost)) == expected
+
+
 def test_a_plan_runs_in_dijkstras_order_where_no_corner_lies_beyond_its_start():
     """
     A*'s order only where some corner of the map is farther from the goal than the start.
