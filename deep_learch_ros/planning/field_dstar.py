@@ -1382,9 +1382,11 @@ def plan_validated(costs, starts, goals, map_index, chunk: int = 1024,
     cap = _path_capacity(h, w)
     paths, values, path_costs, status = [], np.empty(b_total), np.empty(b_total), np.empty(
         b_total, np.int64)
+    # One path buffer for every chunk: a fresh one faulted its pages in again each chunk.
+    chunk_out = np.empty((min(chunk, b_total), cap, 2))
     for lo in range(0, b_total, chunk):
         hi = min(lo + chunk, b_total)
-        out = np.empty((hi - lo, cap, 2))
+        out = chunk_out[:hi - lo]
         n_points = np.empty(hi - lo, np.int64)
         _plan_batch(costs, map_index[lo:hi], starts[lo:hi], goals[lo:hi], out, n_points,
                     values[lo:hi], path_costs[lo:hi], status[lo:hi],
