@@ -122,9 +122,11 @@ def test_loss_augmented_plans_ship_the_scenes_maps_and_are_the_local_plans(ray_p
 def test_a_batch_is_cut_into_one_to_four_even_tasks_a_cpu(ray_planner):
     planner = _ShippedShapes(ray_planner)           # the same 2-CPU cluster, no fixed chunk
     planner.chunk = None
-    # Problems x cells against TASK_CELLS (4 million), between 2 and 8 tasks here:
+    # Problems x cells against TASK_CELLS (4 million), between 2 and 8 tasks here, a
+    # whole number a CPU:
     assert planner.chunk_size(400, 128 * 128) == 200            # 6.6 million cells: 2 tasks
-    assert planner.chunk_size(12_800, 32 * 32) == 4267          # 13 million: 3 tasks
+    assert planner.chunk_size(12_800, 32 * 32) == 3200          # 13 million: 3, so 4 tasks
+    assert planner.chunk_size(200, 256 * 256) == 50             # 13 million: 4 tasks
     assert planner.chunk_size(2_000_000, 128 * 128) == 250_000  # 4 a CPU at most
     assert planner.chunk_size(10, 16 * 16) == 5                 # 1 a CPU at least
     assert planner.chunk_size(1, 16 * 16) == 1

@@ -146,13 +146,16 @@ class RayPlanner:
         many as give each task :data:`TASK_CELLS` map cells or more to plan (about
         0.1 s; a task's own cost is about a millisecond, and on this 2-core machine,
         beside Ray's own processes, four tasks a CPU of 128x128 problems planned at
-        0.83 to 0.86 of the local batch where one a CPU did at 0.92 to 0.95), and
-        cut evenly. ``chunk``, where given, is used instead.
+        0.83 to 0.86 of the local batch where one a CPU did at 0.92 to 0.95), rounded
+        up to a whole number a CPU (3 tasks on 2 CPUs left one to run alone: 200
+        plans of 256x256 at 0.71 of the local batch), and cut evenly. ``chunk``,
+        where given, is used instead.
         """
         if self.chunk:
             return self.chunk
         cpus = self.cpus()
         tasks = min(4 * cpus, max(cpus, total * cells // TASK_CELLS))
+        tasks = math.ceil(tasks / cpus) * cpus
         return max(1, math.ceil(total / tasks))
 
     def __call__(self, costs, starts, goals, map_index=None, progress=None) -> BatchPlan:
