@@ -508,7 +508,7 @@ def _crossing(best, g1, g2, c, b):
 # pairs, each evaluated as the pair's nodes close. When a node closes, only the
 # candidates that involve it are new, so the search evaluates those alone (the key,
 # the least of the same values, is the same bit for bit; fewer loads and branches:
-# 0.77 of the time of evaluating both pairs whole, docs/results/planner.md):
+# 0.83 of the search's time at 64x64 evaluating both pairs whole, docs/results/planner.md):
 # * the node is s's axis neighbour s1 (both pairs share the edge s-s1, their cells c
 #   and b swapped): the axis move, and in each pair whose diagonal node s2 closed
 #   before with g2 < g1, the crossing with f = g1 - g2 < b. With f >= b the crossing
