@@ -718,6 +718,41 @@ def _add_candidate(cand, n, step, rest, qx, qy):
 
 
 @numba.njit(cache=True, nogil=True)
+def _cell_edge(r, c, e):
+    """Return edge ``e`` (0 to 3: bottom, top, left, right) of cell (r, c) as (ai, aj, bi, bj)."""
+    if e == 0:
+        return r, c, r, c + 1
+    if e == 1:
+        return r + 1, c, r + 1, c + 1
+    if e == 2:
+        return r, c, r + 1, c
+    return r, c + 1, r + 1, c + 1
+
+
+@numba.njit(cache=True, nogil=True)
+def _edge_point(px, py, ax, ay, bx, by, ga, gb, cost):
+    """
+    Return (t, step): the point A + t (B - A) inside edge A-B best reached from p.
+
+    It minimises ``cost |p - q(t)| + ga + t (gb - ga)``: the stationary point
+    ``t = t0 - k d / sqrt(cost^2 - k^2)`` (``t0``, ``d`` the foot and length of
+    the perpendicular from p, ``k = gb - ga``), with ``step = cost |p - q(t)|``;
+    ``step`` is ``inf`` where there is none strictly inside (p on the edge's line,
+    ``|k| >= cost``, or t outside (0, 1)).
+    """
+    ex = bx - ax
+    ey = by - ay
+    t0 = (px - ax) * ex + (py - ay) * ey
+    d = abs((px - ax) * ey - (py - ay) * ex)
+    k = gb - ga
+    if d > 0.0 and abs(k) < cost:
+        t = t0 - k * d / math.sqrt(cost * cost - k * k)
+        if 0.0 < t < 1.0:
+            return t, cost * math.sqrt(d * d + (t - t0) * (t - t0))
+    return 0.0, np.inf
+
+
+@numba.njit(cache=True, nogil=True)
 def _moves_from_point(padded, values, px, py, gx, gy, cand, corners):
     """
     List the moves from a point p that is not a node, scored by interpolated values.
@@ -745,31 +780,17 @@ def _moves_from_point(padded, values, px, py, gx, gy, cand, corners):
         for c in range(c0, c1 + 1):
             cost = padded[r + 1, c + 1]
             for e in range(4):
-                if e == 0:
-                    ai, aj, bi, bj = r, c, r, c + 1
-                elif e == 1:
-                    ai, aj, bi, bj = r + 1, c, r + 1, c + 1
-                elif e == 2:
-                    ai, aj, bi, bj = r, c, r + 1, c
-                else:
-                    ai, aj, bi, bj = r, c + 1, r + 1, c + 1
+                ai, aj, bi, bj = _cell_edge(r, c, e)
                 ga = values[ai + 1, aj + 1]
                 gb = values[bi + 1, bj + 1]
                 ax, ay, bx, by = float(aj), float(ai), float(bj), float(bi)
                 n = _add_candidate(cand, n, corners[ai - r0, aj - c0], ga, ax, ay)
                 n = _add_candidate(cand, n, corners[bi - r0, bj - c0], gb, bx, by)
                 if cost < np.inf and ga < np.inf and gb < np.inf:
-                    ex = bx - ax
-                    ey = by - ay
-                    t0 = (px - ax) * ex + (py - ay) * ey
-                    d = abs((px - ax) * ey - (py - ay) * ex)
-                    k = gb - ga
-                    if d > 0.0 and abs(k) < cost:
-                        t = t0 - k * d / math.sqrt(cost * cost - k * k)
-                        if 0.0 < t < 1.0:
-                            step = cost * math.sqrt(d * d + (t - t0) * (t - t0))
-                            n = _add_candidate(cand, n, step, ga + t * k,
-                                               _snap(ax + t * ex), _snap(ay + t * ey))
+                    t, step = _edge_point(px, py, ax, ay, bx, by, ga, gb, cost)
+                    if step < np.inf:
+                        n = _add_candidate(cand, n, step, ga + t * (gb - ga),
+                                           _snap(ax + t * (bx - ax)), _snap(ay + t * (by - ay)))
     return n
 
 
@@ -823,14 +844,7 @@ def _point_value_below(padded, values, qx, qy, gx, gy, step, best):
             if cost == np.inf:
                 continue
             for e in range(4):
-                if e == 0:
-                    ai, aj, bi, bj = r, c, r, c + 1
-                elif e == 1:
-                    ai, aj, bi, bj = r + 1, c, r + 1, c + 1
-                elif e == 2:
-                    ai, aj, bi, bj = r, c, r + 1, c
-                else:
-                    ai, aj, bi, bj = r, c + 1, r + 1, c + 1
+                ai, aj, bi, bj = _cell_edge(r, c, e)
                 ga = values[ai + 1, aj + 1]
                 gb = values[bi + 1, bj + 1]
                 # ga + t (gb - ga) rounds to no less than the lesser end by more than
@@ -838,17 +852,9 @@ def _point_value_below(padded, values, qx, qy, gx, gy, step, best):
                 if not (ga < np.inf and gb < np.inf
                         and step + (min(ga, gb) - 2.0 ** -50 * max(ga, gb)) < best):
                     continue
-                ax, ay, bx, by = float(aj), float(ai), float(bj), float(bi)
-                ex = bx - ax
-                ey = by - ay
-                t0 = (qx - ax) * ex + (qy - ay) * ey
-                d = abs((qx - ax) * ey - (qy - ay) * ex)
-                k = gb - ga
-                if d > 0.0 and abs(k) < cost:
-                    t = t0 - k * d / math.sqrt(cost * cost - k * k)
-                    if 0.0 < t < 1.0:
-                        move = cost * math.sqrt(d * d + (t - t0) * (t - t0))
-                        low = min(low, move + (ga + t * k))
+                t, move = _edge_point(qx, qy, float(aj), float(ai), float(bj), float(bi), ga,
+                                      gb, cost)
+                low = min(low, move + (ga + t * (gb - ga)))
     return low
 
 
