@@ -519,75 +519,60 @@ def test_a_workspace_kept_between_plans_changes_no_plan():
     assert compared > 30
 
 
-def lookahead_points(rng, highs, maps=30, points=200):
+def point_value_by_every_move(padded, values, q, goal):
     """
-    Yield (padded map, values, goal, q): points where extraction may look ahead.
+    Return the value of point q as extraction defines it, from every move listed.
 
-    ``maps`` random maps (n x n, n from 6 to 19, a fifth of the cells walls, costs
-    from 1 to one of ``highs``), a goal on or off a node, and ``points`` points q on
-    each, a third on a vertical edge, a third on a horizontal one, a third inside cells.
+    The goal's 0, a node's own value, else the least score among all the moves
+    ``_moves_from_point`` lists from q (each corner once per edge naming it).
     """
-    from deep_learch_ros.planning.field_dstar import search_values
-    from deep_learch_ros.planning.geometry import pad_cost
-    for _ in range(maps):
-        n = int(rng.integers(6, 20))
-        cost = random_map(rng, n, n, 0.2, high=float(rng.choice(highs)))
-        padded = pad_cost(cost)
-        goal = free_nodes(cost)[0] + rng.uniform(0, 1, 2) * (rng.random() < 0.5)
-        goal = np.minimum(goal, n)
-        values = search_values(padded, *goal)
-        for _ in range(points):
-            q = rng.uniform(0, n, 2)
-            axis = rng.integers(0, 3)            # on a vertical or horizontal edge, or not
-            if axis < 2:
-                q[axis] = np.floor(q[axis])
-            yield padded, values, goal, q
-
-
-def test_the_lookahead_floor_is_below_every_point_value():
-    """
-    The lookahead's floor lies at or below the value the lookahead finds, at any point.
-
-    Extraction skips a lookahead when ``_value_floor`` shows it cannot win.
-    """
-    from deep_learch_ros.planning.field_dstar import _point_value, _value_floor
-    rng = np.random.default_rng(8)
-    cand, corners = np.empty((32, 4)), np.empty((3, 3))
-    checked = tight = 0
-    for padded, values, goal, q in lookahead_points(rng, (10.0,)):
-        value = _point_value(padded, values, *q, *goal, cand, corners)
-        floor = _value_floor(values, *q, *goal)
-        assert floor <= value
-        checked += 1
-        tight += floor > 0.9 * value > 0
-    assert checked == 6000 and tight > 100
+    from deep_learch_ros.planning.field_dstar import _moves_from_point
+    if tuple(q) == tuple(goal):
+        return 0.0
+    if (q == np.floor(q)).all():
+        return values[int(q[1]) + 1, int(q[0]) + 1]
+    cand = np.empty((32, 4))
+    n = _moves_from_point(padded, values, *q, *goal, cand, np.empty((3, 3)))
+    return cand[:n, 0].min(initial=np.inf)
 
 
 def test_the_pruned_lookahead_decides_as_the_whole_one_bit_for_bit():
     """
     ``_point_value_below`` gives the move the lookahead takes exactly where it wins.
 
-    Against :func:`_point_value` (the least of every move's score) at random points,
+    Against :func:`point_value_by_every_move` at random points on 30 random maps (a
+    third on a vertical edge, a third on a horizontal one, a third inside cells),
     with steps and thresholds about the sum: below the threshold the two sums are
     equal, bit for bit; elsewhere the pruned one is not below it either.
     """
-    from deep_learch_ros.planning.field_dstar import _point_value, _point_value_below
+    from deep_learch_ros.planning.field_dstar import _point_value_below, search_values
+    from deep_learch_ros.planning.geometry import pad_cost
     rng = np.random.default_rng(9)
-    cand, corners = np.empty((32, 4)), np.empty((3, 3))
     wins = losses = 0
-    for padded, values, goal, q in lookahead_points(rng, (2.0, 10.0, 100.0)):
-        whole = _point_value(padded, values, *q, *goal, cand, corners)
-        if whole == np.inf:
-            continue
-        step = rng.uniform(0.0, 3.0)
-        best = (step + whole) * rng.uniform(0.9, 1.1)
-        pruned = _point_value_below(padded, values, *q, *goal, step, best)
-        if step + whole < best:
-            assert step + pruned == step + whole
-            wins += 1
-        else:
-            assert step + pruned >= best
-            losses += 1
+    for _ in range(30):
+        n = int(rng.integers(6, 20))
+        cost = random_map(rng, n, n, 0.2, high=float(rng.choice([2.0, 10.0, 100.0])))
+        padded = pad_cost(cost)
+        goal = free_nodes(cost)[0] + rng.uniform(0, 1, 2) * (rng.random() < 0.5)
+        goal = np.minimum(goal, n)
+        values = search_values(padded, *goal)
+        for _ in range(200):
+            q = rng.uniform(0, n, 2)
+            axis = rng.integers(0, 3)            # on a vertical or horizontal edge, or not
+            if axis < 2:
+                q[axis] = np.floor(q[axis])
+            whole = point_value_by_every_move(padded, values, q, goal)
+            if whole == np.inf:
+                continue
+            step = rng.uniform(0.0, 3.0)
+            best = (step + whole) * rng.uniform(0.9, 1.1)
+            pruned = _point_value_below(padded, values, *q, *goal, step, best)
+            if step + whole < best:
+                assert step + pruned == step + whole
+                wins += 1
+            else:
+                assert step + pruned >= best
+                losses += 1
     assert wins > 1000 and losses > 1000
 
 

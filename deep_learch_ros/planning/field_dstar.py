@@ -795,33 +795,23 @@ def _moves_from_point(padded, values, px, py, gx, gy, cand, corners):
 
 
 @numba.njit(cache=True, nogil=True)
-def _point_value(padded, values, qx, qy, gx, gy, cand, corners):
-    """Value of any point: a node's own, else the best move's interpolated score."""
-    if qx == gx and qy == gy:
-        return 0.0
-    if _is_node(qx, qy):
-        return values[int(qy) + 1, int(qx) + 1]
-    best = np.inf
-    for m in range(_moves_from_point(padded, values, qx, qy, gx, gy, cand, corners)):
-        best = min(best, cand[m, 0])
-    return best
-
-
-@numba.njit(cache=True, nogil=True)
 def _point_value_below(padded, values, qx, qy, gx, gy, step, best):
     """
-    :func:`_point_value` at q where ``step`` plus it can be below ``best``, else ``inf``.
+    Return the value of point q where ``step`` plus it can be below ``best``, else ``inf``.
 
-    What extraction's lookahead needs: it takes a move costing ``step`` to q only if
-    ``step + value(q) < best``. The same moves and scores as
-    :func:`_moves_from_point` (so the same value, bit for bit, where it counts), but
-    each corner once (the cells' edges name it up to four times), no positions, and
-    a move is skipped where ``step`` plus a lower bound on its score is not below
+    A point's value: a node's own, else the least score of the moves
+    :func:`_moves_from_point` lists from it. What extraction's lookahead needs: it
+    takes a move costing ``step`` to q only if ``step + value(q) < best``. The same
+    moves and scores (so the same value, bit for bit, where it counts), but each
+    corner once (the cells' edges name it up to four times), no positions, and a
+    move is skipped where ``step`` plus a lower bound on its score is not below
     ``best``: a corner's score is its segment's cost plus its value, at least the
     value; a point inside an edge scores its segment plus a value between the edge's
     ends', at least the lesser less rounding. A skipped move cannot be the one that
-    wins (float addition is monotone). Measured 550 ns a call for
-    :func:`_point_value` on a 64x64 map; this skips most corners' segments.
+    wins (float addition is monotone). The least of every move's score measured 550
+    ns a call on a 64x64 map; this skips most corners' segments, and with them the
+    separate floor check extraction made before each call (the least corner value,
+    which these bounds include).
     """
     if qx == gx and qy == gy:
         return 0.0
@@ -855,27 +845,6 @@ def _point_value_below(padded, values, qx, qy, gx, gy, step, best):
                 t, move = _edge_point(qx, qy, float(aj), float(ai), float(bj), float(bi), ga,
                                       gb, cost)
                 low = min(low, move + (ga + t * (gb - ga)))
-    return low
-
-
-@numba.njit(cache=True, nogil=True)
-def _value_floor(values, qx, qy, gx, gy):
-    """
-    Return a lower bound on :func:`_point_value` at q: no move from q scores less.
-
-    Each move from q ends at a corner of a cell q touches (score: step plus the
-    corner's value), inside one of those cells' edges (step plus a value between
-    its corners'), or, in the goal's window, at the goal (step plus 0); steps are
-    not negative. So: 0 in the goal's window, else the least value among those
-    corners. Extraction skips the lookahead of a move this bound shows cannot win.
-    """
-    if _near_goal(qx, qy, gx, gy):
-        return 0.0
-    r0, r1, c0, c1 = _touching_cells(qx, qy, values.shape[0] - 3, values.shape[1] - 3)
-    low = np.inf
-    for i in range(r0, r1 + 2):
-        for j in range(c0, c1 + 2):
-            low = min(low, values[i + 1, j + 1])
     return low
 
 
@@ -959,8 +928,6 @@ def extract_path(padded, values, sx, sy, gx, gy, out):
                     x = _snap(s1j + t * (s2j - s1j))
                     y = _snap(s1i + t * (s2i - s1i))
                     step_cost = c * math.sqrt(1.0 + t * t)
-                    if step_cost + _value_floor(values, x, y, gx, gy) >= best:
-                        continue        # cannot beat the best move so far
                     v = step_cost + _point_value_below(padded, values, x, y, gx, gy, step_cost,
                                                        best)
                     if v < best:
@@ -982,8 +949,6 @@ def extract_path(padded, values, sx, sy, gx, gy, out):
                 elif _is_node(x, y):
                     if _was_visited(visited, int(y), int(x)):
                         continue
-                elif cand[m, 3] + _value_floor(values, x, y, gx, gy) >= best:
-                    continue            # cannot beat the best move so far
                 else:
                     v = cand[m, 3] + _point_value_below(padded, values, x, y, gx, gy, cand[m, 3],
                                                         best)
