@@ -21,11 +21,16 @@ def write_report(path: str, report: dict) -> None:
     print(f'wrote {path}')
 
 
-def median_seconds(fn, repeats: int) -> float:
-    """Return the median wall-clock seconds of ``repeats`` calls of ``fn()``."""
+def call_seconds(fn, repeats: int) -> list:
+    """Return the wall-clock seconds of each of ``repeats`` calls of ``fn()``."""
     times = []
     for _ in range(repeats):
         t0 = time.perf_counter()
         fn()
         times.append(time.perf_counter() - t0)
-    return statistics.median(times)
+    return times
+
+
+def median_seconds(fn, repeats: int) -> float:
+    """Return the median wall-clock seconds of ``repeats`` calls of ``fn()``."""
+    return statistics.median(call_seconds(fn, repeats))

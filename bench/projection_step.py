@@ -13,7 +13,8 @@ For each network, on 32x32 (``--size``) fully observable scenes with a batch of 
 backward, Adam; nothing else) and the projection's step (``LearchTrainer.project``: batch drawn,
 indexed and transformed by a random symmetry, proximal and weight-decay terms),
 median seconds a step over ``--repeats`` runs of ``--steps`` steps, in one process
-one after the other, and their ratio; then the same two with the loss compiled
+one after the other, and the median of each projection's time over the bare run's
+just before it; then the same two with the loss compiled
 (``torch.compile``, the trainer's ``compile=True``), its compile time apart.
 ``--precision bfloat16`` runs both steps' passes under the trainer's bfloat16 autocast.
 ``--heading-reach 32`` gives ``conv_only`` the (experimental) heading branch, on
@@ -61,14 +62,22 @@ def bare_step_seconds(trainer, targets, mask, steps: int, loss_fn) -> float:
 
 
 def timed_pair(trainer, targets, mask, steps: int, repeats: int, loss_fn) -> tuple:
-    """Return (median bare step, median projection step) seconds, repeats interleaved."""
+    """
+    Return (median bare step, median projection step, median of their ratios), in seconds.
+
+    The repeats alternate a run of bare steps and a projection of as many steps; the
+    ratio is the median over repeats of each projection over the bare run just before
+    it, so that the machine's drift between repeats (its steps moved by a third within
+    minutes on 2026-12-18) cancels.
+    """
     bare, projection = [], []
     for _ in range(repeats):
         bare.append(bare_step_seconds(trainer, targets, mask, steps, loss_fn))
         start = time.perf_counter()
         trainer.project(targets, mask)
         projection.append((time.perf_counter() - start) / steps)
-    return statistics.median(bare), statistics.median(projection)
+    ratios = [p / b for p, b in zip(projection, bare)]
+    return statistics.median(bare), statistics.median(projection), statistics.median(ratios)
 
 
 def main(argv=None):
@@ -105,13 +114,13 @@ def main(argv=None):
         targets = np.log(costs.clip(0.05, 1e3)) + rng.normal(0, 0.1, costs.shape)
         mask = np.isfinite(targets) & (rng.random(costs.shape) < 0.3)
         targets = np.where(mask, targets, 0.0)
-        bare, projection = timed_pair(trainer, targets, mask, args.steps, args.repeats,
-                                      bare_loss)
+        bare, projection, ratio = timed_pair(trainer, targets, mask, args.steps, args.repeats,
+                                             bare_loss)
         row = {'network': name, 'width': args.width, 'threads': args.threads, 'size': args.size,
                'layers': args.layers, 'heading_reach': args.heading_reach,
                'precision': args.precision,
-               'bare_step_ms': bare * 1e3, 'projection_step_ms': projection * 1e3}
-        row['ratio'] = row['projection_step_ms'] / row['bare_step_ms']
+               'bare_step_ms': bare * 1e3, 'projection_step_ms': projection * 1e3,
+               'ratio': ratio}
         line = (f'{name:>20}: bare {row["bare_step_ms"]:.2f} ms, projection '
                 f'{row["projection_step_ms"]:.2f} ms a step, ratio {row["ratio"]:.2f}')
         if args.compile:
@@ -121,10 +130,10 @@ def main(argv=None):
             compiled_bare = functools.partial(compiled, sparsity=config.heading_sparsity)
             bare_step_seconds(trainer, targets, mask, 2, compiled_bare)
             row['compile_seconds'] = time.perf_counter() - start
-            bare, projection = timed_pair(trainer, targets, mask, args.steps, args.repeats,
-                                          compiled_bare)
+            bare, projection, ratio = timed_pair(trainer, targets, mask, args.steps,
+                                                 args.repeats, compiled_bare)
             row.update(compiled_bare_step_ms=bare * 1e3, compiled_projection_step_ms=projection
-                       * 1e3, compiled_ratio=projection / bare,
+                       * 1e3, compiled_ratio=ratio,
                        speedup=row['projection_step_ms'] / (projection * 1e3))
             line += (f'; compiled ({row["compile_seconds"]:.0f} s to compile): bare '
                      f'{bare * 1e3:.2f} ms, projection {projection * 1e3:.2f} ms, ratio '

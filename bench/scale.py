@@ -9,9 +9,16 @@ One batch of ``--plans`` problems on random ``--size`` maps (costs uniform in
 batch (:func:`plan_many`) on 1 thread and on every core, then by a
 :class:`RayPlanner` on a local Ray instance of 1, 2, ... workers (started
 afresh for each count, on loopback; one warm-up call first: workers start and
-load the compiled kernels). The Ray batches are checked equal to the local
-one. The overhead of a task is the round trip of an empty task, over 200 of
-them. Medians of ``--repeats``; the machine is shared, so read the ratios.
+load the compiled kernels), then by the local batch on every core again: its
+time is the median of both rounds, so a machine that drifts while Ray runs
+moves both sides. A fresh instance's object store faults its pages in as it
+is first filled (``ray.put`` of 52 MB took 20 to 25 ms in the first six calls
+here, 6 to 7 after), so the ``--early`` calls after the warm-up are timed on
+their own ('first calls') and the Ray time is the median of the ``--repeats``
+after them, as in a training run's later iterations. The Ray batches are
+checked equal to the local one. The overhead of a task is the round trip of
+an empty task, over 200 of them. Medians of ``--repeats``; the machine is
+shared, so read the ratios.
 
 Then LEARCH's loss-augmented plans (``--demos`` a scene, so ``--plans`` / ``--demos``
 scenes; their demonstrations the local plans between random points on them):
@@ -29,12 +36,13 @@ efficiency of the largest worker count here, plus the task overheads.
 
 import argparse
 import os
+import statistics
 import sys
 import time
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), '..'))
 
-from common import default_out, median_seconds, write_report  # noqa: E402
+from common import call_seconds, default_out, median_seconds, write_report  # noqa: E402
 
 from deep_learch_ros.learning.functional_gradient import (augmented_costs,  # noqa: E402
                                                           MarginLoss, plan_loss_augmented)
@@ -96,7 +104,9 @@ def main(argv=None):
     parser.add_argument('--size', type=int, default=128)
     parser.add_argument('--plans', type=int, default=400)
     parser.add_argument('--workers', default='1,2')
-    parser.add_argument('--repeats', type=int, default=3)
+    parser.add_argument('--repeats', type=int, default=5)
+    parser.add_argument('--early', type=int, default=6,
+                        help='Ray calls after the warm-up timed on their own (the store filling)')
     parser.add_argument('--seed', type=int, default=0)
     parser.add_argument('--demos', type=int, default=20,
                         help='demonstrations a scene in the loss-augmented batch')
@@ -109,9 +119,7 @@ def main(argv=None):
     one_thread = median_seconds(lambda: plan_many(costs, starts, goals), args.repeats)
     numba.set_num_threads(cores)
     expected = plan_many(costs, starts, goals)
-    all_cores = median_seconds(lambda: plan_many(costs, starts, goals), args.repeats)
-    rows = [{'planner': 'local, 1 thread', 'workers': 1, 'seconds': one_thread},
-            {'planner': f'local, {cores} threads', 'workers': cores, 'seconds': all_cores}]
+    local_before = call_seconds(lambda: plan_many(costs, starts, goals), args.repeats)
     augmented = augmented_problems(args.size, args.plans, args.demos, args.seed)
     aug_expected = plan_loss_augmented(*augmented)       # makes the margin maps once
     aug_rows = [{'planner': f'local, {cores} threads, maps kept', 'workers': cores,
@@ -120,6 +128,7 @@ def main(argv=None):
 
     from deep_learch_ros.planning.ray_planner import RayPlanner
     overhead = None
+    ray_rows = []
     for workers in (int(w) for w in args.workers.split(',')):
         t0 = time.perf_counter()
         planner = RayPlanner('local', num_cpus=workers)
@@ -129,6 +138,8 @@ def main(argv=None):
         warm_up = time.perf_counter() - t0
         for name in ('points', 'offsets', 'costs', 'values', 'status'):
             assert getattr(batch, name).tobytes() == getattr(expected, name).tobytes(), name
+        early = median_seconds(lambda: planner(costs, starts, goals), args.early) \
+            if args.early else None
         seconds = median_seconds(lambda: planner(costs, starts, goals), args.repeats)
         empty = planner.ray.remote(num_cpus=1)(lambda: None)
         planner.ray.get([empty.remote() for _ in range(20)])
@@ -136,20 +147,35 @@ def main(argv=None):
         planner.ray.get([empty.remote() for _ in range(200)])
         overhead = (time.perf_counter() - t0) / 200
         chunk = planner.chunk_size(args.plans, args.size ** 2)
-        rows.append({'planner': f'ray, {workers} workers', 'workers': workers,
-                     'seconds': seconds, 'start_seconds': started,
-                     'warm_up_seconds': warm_up, 'task_overhead_ms': overhead * 1e3,
-                     'tasks': -(-args.plans // chunk)})
+        ray_rows.append({'planner': f'ray, {workers} workers', 'workers': workers,
+                         'seconds': seconds, 'first_calls_seconds': early,
+                         'start_seconds': started, 'warm_up_seconds': warm_up,
+                         'task_overhead_ms': overhead * 1e3, 'tasks': -(-args.plans // chunk)})
         aug_rows += augmented_on_ray(planner, workers, augmented, aug_expected, args.repeats)
         planner.ray.shutdown()
+    local_after = call_seconds(lambda: plan_many(costs, starts, goals), args.repeats)
+    rows = [{'planner': 'local, 1 thread', 'workers': 1, 'seconds': one_thread},
+            {'planner': f'local, {cores} threads', 'workers': cores,
+             'seconds': statistics.median(local_before + local_after),
+             'before_ray_seconds': statistics.median(local_before),
+             'after_ray_seconds': statistics.median(local_after)}] + ray_rows
+    local = rows[1]['seconds']
     for row in rows:
         row['plans_per_second'] = args.plans / row['seconds']
         row['speedup_over_1_thread'] = one_thread / row['seconds']
         row['efficiency'] = row['speedup_over_1_thread'] / row['workers']
+        row['over_local'] = local / row['seconds']
+        if row.get('first_calls_seconds'):
+            row['first_calls_over_local'] = local / row['first_calls_seconds']
         print(f'{row["planner"]:>18}: {row["plans_per_second"]:8.1f} plans/s, '
               f'{row["speedup_over_1_thread"]:.2f}x one thread, efficiency '
               f'{row["efficiency"]:.2f}'
-              + (f', start {row["start_seconds"]:.1f} s, warm-up {row["warm_up_seconds"]:.1f}'
+              + (f' (before Ray {args.plans / row["before_ray_seconds"]:.1f}, after '
+                 f'{args.plans / row["after_ray_seconds"]:.1f})' if 'before_ray_seconds' in row
+                 else '')
+              + (f', {row["over_local"]:.2f}x the local batch (first calls '
+                 f'{row.get("first_calls_over_local", float("nan")):.2f}), start '
+                 f'{row["start_seconds"]:.1f} s, warm-up {row["warm_up_seconds"]:.1f}'
                  f' s, {row["task_overhead_ms"]:.2f} ms a task' if 'start_seconds' in row
                  else ''), flush=True)
 
@@ -161,7 +187,6 @@ def main(argv=None):
               f'{row["over_local"]:.2f}x the local batch', flush=True)
 
     per_plan = one_thread / args.plans
-    ray_rows = [r for r in rows if r['planner'].startswith('ray')]
     efficiency = ray_rows[-1]['efficiency'] if ray_rows else 1.0
     plans = 100_000 * 20
     projection = {}

@@ -210,6 +210,22 @@ def test_projection_lowers_the_masked_loss_and_the_proximal_term_holds_weights()
     assert moved[1e4] < 0.05 * moved[0.0]
 
 
+def test_a_projection_steps_only_on_batches_that_hold_cells_of_the_demonstrations():
+    data = small_dataset()
+    trainer = LearchTrainer(data, TrainConfig(model='conv_only', width=8, inner_steps=30,
+                                              batch_scenes=4, seed=1))
+    costs = trainer.costs(trainer.train.inputs)
+    targets = np.log(costs).astype(np.float32) + 1.0
+    before = [p.detach().clone() for p in trainer.net.parameters()]
+    assert np.isnan(trainer.project(targets, np.zeros(costs.shape, bool)))
+    assert all(torch.equal(p, b) for p, b in zip(trainer.net.parameters(), before))
+    # One scene of 24 with cells: a draw of 4 holds it one time in 6; 30 draws step.
+    mask = np.zeros(costs.shape, bool)
+    mask[5, 3:6, 4] = True
+    assert np.isfinite(trainer.project(targets, mask))
+    assert not all(torch.equal(p, b) for p, b in zip(trainer.net.parameters(), before))
+
+
 def test_a_bfloat16_projection_runs_its_passes_in_bfloat16_and_learns_as_float32_does():
     """The convolutions see bfloat16 in training; weights and predictions stay float32."""
     data = small_dataset()
