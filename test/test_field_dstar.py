@@ -336,6 +336,34 @@ def test_descent_fallback_when_interpolated_values_form_a_cycle():
     assert result.cost <= 1.01 * corner_distances_upper_bound(cost, start, goal)
 
 
+def test_a_path_going_round_through_edge_points_fails_at_its_first_repeat():
+    """Extraction stops where a point between nodes comes back, not after 4 (h+1)(w+1) steps."""
+    from pathlib import Path
+
+    from deep_learch_ros.planning.field_dstar import (_path_capacity, EXTRACTION_FAILED,
+                                                      extract_path, search_values)
+    from deep_learch_ros.planning.geometry import pad_cost
+    # A loss-augmented 64x64 map of bench/scale.py's kind (margins along 20 paths
+    # on random 1..10 costs, floor 0.05) on which following the values goes round
+    # through points on cell edges; it ran 16,918 steps, and a batch re-planned it alone.
+    case = np.load(Path(__file__).parent / 'data' / 'extraction_edge_cycle.npz')
+    cost, start, goal = case['cost'], case['start'], case['goal']
+    padded = pad_cost(cost)
+    values = search_values(padded, *goal)
+    out = np.empty((4 * 65 * 65 + 16, 2))
+    n, _, status = extract_path(padded, values, *start, *goal, out)
+    assert status == EXTRACTION_FAILED and n < _path_capacity(64, 64)
+    # It stopped at a real repeat: its last point came before, with no node since.
+    points = [tuple(p) for p in out[:n]]
+    last = len(points) - 1 - points[::-1].index(points[-1], 1)
+    assert all(x % 1 or y % 1 for x, y in points[last:])
+    # The descent finds the path, in a batch as alone.
+    single = plan(cost, start, goal)
+    assert single.cost == pytest.approx(path_cost(cost, single.path))
+    batch = plan_many(cost[None], start[None], goal[None])
+    np.testing.assert_array_equal(batch.path(0), single.path)
+
+
 def corner_distances_upper_bound(cost, start, goal):
     """Return a feasible path's cost: start to its cell's corner, 8-connected, corner to goal."""
     best = np.inf

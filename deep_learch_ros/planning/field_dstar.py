@@ -883,6 +883,14 @@ def extract_path(padded, values, sx, sy, gx, gy, out):
     n = 1
     start_value = np.inf
     max_steps = 4 * (h + 1) * (w + 1) + 16
+    # Brent's cycle check. A move is a function of the point and the nodes passed,
+    # and a node is never passed twice, so between two nodes a path that comes back
+    # to a point it has left goes round for ever: it fails there, not after
+    # max_steps (66,000 steps at 128x128, 70 ms; 1 loss-augmented plan in 110 did).
+    mark_x = px
+    mark_y = py
+    since_mark = 0
+    mark_every = 1
     for step in range(max_steps):
         if px == gx and py == gy:
             return n, (0.0 if step == 0 else start_value), OK
@@ -897,6 +905,10 @@ def extract_path(padded, values, sx, sy, gx, gy, out):
             if values[i + 1, j + 1] == np.inf:
                 return n, np.inf, NO_PATH
             visited[i, j] = True
+            mark_x = px         # the nodes passed changed: look for a cycle afresh
+            mark_y = py
+            since_mark = 0
+            mark_every = 1
             if step == 0:
                 start_value = values[i + 1, j + 1]
             if _near_goal(px, py, gx, gy):
@@ -977,6 +989,14 @@ def extract_path(padded, values, sx, sy, gx, gy, out):
             n += 1
             qx, qy = q2x, q2y
         px, py = qx, qy
+        if px == mark_x and py == mark_y:
+            return n, start_value, EXTRACTION_FAILED
+        since_mark += 1
+        if since_mark == mark_every:
+            mark_x = px
+            mark_y = py
+            since_mark = 0
+            mark_every *= 2
     return n, start_value, EXTRACTION_FAILED
 
 
