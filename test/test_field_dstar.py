@@ -308,18 +308,24 @@ def test_path_may_run_along_an_obstacle_edge():
     assert result.cost == pytest.approx(2.0)
 
 
-def test_descent_fallback_when_interpolated_values_form_a_cycle():
+def recorded_case(name):
+    """Return (cost, start, goal, padded cost, the full search's values) of test/data/NAME."""
     from pathlib import Path
 
-    from deep_learch_ros.planning.field_dstar import (descend_path, EXTRACTION_FAILED,
-                                                      extract_path, search_values)
+    from deep_learch_ros.planning.field_dstar import search_values
     from deep_learch_ros.planning.geometry import pad_cost
+    case = np.load(Path(__file__).parent / 'data' / name)
+    padded = pad_cost(case['cost'])
+    values = search_values(padded, *case['goal'])
+    return case['cost'], case['start'], case['goal'], padded, values
+
+
+def test_descent_fallback_when_interpolated_values_form_a_cycle():
+    from deep_learch_ros.planning.field_dstar import (descend_path, EXTRACTION_FAILED,
+                                                      extract_path)
     # A loss-augmented cost map from a LEARCH run on which following the
     # interpolated values cycles between nodes (found in training, kept here).
-    case = np.load(Path(__file__).parent / 'data' / 'extraction_cycle.npz')
-    cost, start, goal = case['cost'], case['start'], case['goal']
-    padded = pad_cost(cost)
-    values = search_values(padded, *goal)
+    cost, start, goal, padded, values = recorded_case('extraction_cycle.npz')
     out = np.empty((20000, 2))
     assert extract_path(padded, values, *start, *goal, out)[2] == EXTRACTION_FAILED
     n, status = descend_path(padded, values, *start, *goal, out)
@@ -338,18 +344,12 @@ def test_descent_fallback_when_interpolated_values_form_a_cycle():
 
 def test_a_path_going_round_through_edge_points_fails_at_its_first_repeat():
     """Extraction stops where a point between nodes comes back, not after 4 (h+1)(w+1) steps."""
-    from pathlib import Path
-
     from deep_learch_ros.planning.field_dstar import (_path_capacity, EXTRACTION_FAILED,
-                                                      extract_path, search_values)
-    from deep_learch_ros.planning.geometry import pad_cost
+                                                      extract_path)
     # A loss-augmented 64x64 map of bench/scale.py's kind (margins along 20 paths
     # on random 1..10 costs, floor 0.05) on which following the values goes round
     # through points on cell edges; it ran 16,918 steps, and a batch re-planned it alone.
-    case = np.load(Path(__file__).parent / 'data' / 'extraction_edge_cycle.npz')
-    cost, start, goal = case['cost'], case['start'], case['goal']
-    padded = pad_cost(cost)
-    values = search_values(padded, *goal)
+    cost, start, goal, padded, values = recorded_case('extraction_edge_cycle.npz')
     out = np.empty((4 * 65 * 65 + 16, 2))
     n, _, status = extract_path(padded, values, *start, *goal, out)
     assert status == EXTRACTION_FAILED and n < _path_capacity(64, 64)
