@@ -37,36 +37,37 @@ def turned_batch(tensors, idx: torch.Tensor, k: int, cells: torch.Tensor = None)
     """
     Return ``[grid_symmetry(t[idx], k) for t in tensors]``, each dense in ``t``'s layout.
 
-    Each ``t`` [N, S, S] contiguous or [N, C, S, S] channels-last is read as rows of
-    its S * S cells (a cell's C values lie together in channels-last), so one index,
-    ``idx[b] * S * S + cells[k]``, gathers every tensor's batch already turned, in one
-    copy (indexing, turning and laying out copied each three times: the projection's
-    inputs, targets and mask took 0.52 ms a step that way and 0.33 so, beside a 14 ms
-    step). Any other ``t`` is indexed, turned and made contiguous; a rectangular grid
-    takes ``k`` 0 only. ``idx`` [B] int64; ``cells``, :func:`symmetry_cells` of S on
-    the tensors' device (made here if not given).
+    The tensors share one grid. Each ``t`` [N, S, S] contiguous or [N, C, S, S]
+    channels-last is read as rows of its S * S cells (a cell's C values lie together
+    in channels-last), so one index, ``idx[b] * S * S + cells[k]``, gathers every
+    tensor's batch already turned, in one copy (indexing, turning and laying out
+    copied each three times: the projection's inputs, targets and mask took 0.52 to
+    0.62 ms a step that way and 0.41 to 0.48 so, beside a 14 ms step). Any other
+    ``t`` is indexed, turned and made contiguous; a rectangular grid takes ``k`` 0
+    only. ``idx`` [B] int64; ``cells``, :func:`symmetry_cells` of S on the tensors'
+    device (made here if not given).
     """
     if not 0 <= k < N_SYMMETRIES:
         raise ValueError(f'symmetry must lie in [0, {N_SYMMETRIES}), got {k}')
-    flat, out = {}, []
+    grids = {tuple(t.shape[-2:]) for t in tensors}
+    if len(grids) != 1:
+        raise ValueError(f'the tensors must share one grid, got {sorted(grids)}')
+    rows_of, size = grids.pop()
+    if rows_of != size:
+        if k:
+            raise ValueError(f'a {(rows_of, size)} grid has no symmetry {k}')
+        return [t[idx].contiguous() for t in tensors]
+    if cells is None:
+        cells = symmetry_cells(size).to(idx.device)
+    flat = (idx[:, None] * (size * size) + cells[k]).reshape(-1)
+    out = []
     for t in tensors:
-        n, size = t.shape[0], t.shape[-1]
-        if t.shape[-2] != size:
-            if k:
-                raise ValueError(f'a {tuple(t.shape[-2:])} grid has no symmetry {k}')
-            out.append(t[idx].contiguous())
-            continue
         if t.dim() == 3 and t.is_contiguous():
-            rows = t.view(n * size * size)
+            out.append(t.view(-1).index_select(0, flat).view(len(idx), size, size))
         elif t.dim() == 4 and t.is_contiguous(memory_format=torch.channels_last):
-            rows = t.permute(0, 2, 3, 1).reshape(n * size * size, t.shape[1])
+            rows = t.permute(0, 2, 3, 1).reshape(-1, t.shape[1])
+            out.append(rows.index_select(0, flat).view(len(idx), size, size, -1)
+                       .permute(0, 3, 1, 2))
         else:
             out.append(grid_symmetry(t[idx], k).contiguous())
-            continue
-        if size not in flat:
-            turn = (cells if cells is not None else symmetry_cells(size).to(t.device))[k]
-            flat[size] = (idx[:, None] * (size * size) + turn).reshape(-1)
-        got = rows.index_select(0, flat[size])
-        out.append(got.view(len(idx), size, size) if t.dim() == 3
-                   else got.view(len(idx), size, size, -1).permute(0, 3, 1, 2))
     return out
