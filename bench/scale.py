@@ -6,27 +6,25 @@ Usage: python bench/scale.py [--size 128] [--plans 400] [--workers 1,2] [--repea
 
 One batch of ``--plans`` problems on random ``--size`` maps (costs uniform in
 1..10, a random start and goal each), planned in one process: by the local
-batch (:func:`plan_many`) on 1 thread and on every core, then by a
-:class:`RayPlanner` on a local Ray instance of 1, 2, ... workers (started
-afresh for each count, on loopback; one warm-up call first: workers start and
-load the compiled kernels), then by the local batch on every core again: its
-time is the median of both rounds, so a machine that drifts while Ray runs
-moves both sides. A fresh instance's object store faults its pages in as it
-is first filled (``ray.put`` of 52 MB took 20 to 25 ms in the first six calls
-here, 6 to 7 after), so the ``--early`` calls after the warm-up are timed on
-their own ('first calls') and the Ray time is the median of the ``--repeats``
-after them, as in a training run's later iterations. The Ray batches are
-checked equal to the local one. The overhead of a task is the round trip of
-an empty task, over 200 of them. Medians of ``--repeats``; the machine is
-shared, so read the ratios.
+batch (:func:`plan_many`) on 1 thread, then by a :class:`RayPlanner` on a local
+Ray instance of 1, 2, ... workers (started afresh for each count, on loopback;
+one warm-up call first: workers start and load the compiled kernels). A fresh
+instance's object store faults its pages in as it is first filled (``ray.put``
+of 52 MB took 20 to 25 ms in the first six calls here, 6 to 7 after), so the
+``--early`` calls after the warm-up are timed on their own ('first calls').
+Then ``--repeats`` rounds, each one call of the local batch on every core and
+one on Ray: the ratio is the median of the rounds' ratios, so a machine that
+drifts (a bare call moved by a fifth within minutes here) moves both sides of
+each. The Ray batches are checked equal to the local one. The overhead of a
+task is the round trip of an empty task, over 200 of them.
 
 Then LEARCH's loss-augmented plans (``--demos`` a scene, so ``--plans`` / ``--demos``
-scenes; their demonstrations the local plans between random points on them):
-:func:`plan_loss_augmented` here with the margin maps already made (as a training
-run keeps them), on Ray with each task making the maps of its demonstrations from
-the scenes' cost maps and the paths, and on Ray as before 2026-12-18, every
-demonstration's augmented map made in the driver and put in the store whole. All
-three checked equal.
+scenes; their demonstrations the local plans between random points on them),
+in rounds as above: :func:`plan_loss_augmented` here with the margin maps already
+made (as a training run keeps them), on Ray with each task making the maps of
+its demonstrations from its scenes' cost maps and the paths, and on Ray as
+before 2026-12-18, every demonstration's augmented map made in the driver and
+sent whole. All three checked equal.
 
 From them, the planning of one LEARCH iteration of 100,000 scenes x 20
 demonstrations (2 million plans) at this map size on 16 and 64 cores: plans
@@ -42,7 +40,7 @@ import time
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), '..'))
 
-from common import call_seconds, default_out, median_seconds, write_report  # noqa: E402
+from common import default_out, median_seconds, write_report  # noqa: E402
 
 from deep_learch_ros.learning.functional_gradient import (augmented_costs,  # noqa: E402
                                                           MarginLoss, plan_loss_augmented)
@@ -77,8 +75,27 @@ def augmented_problems(size: int, n: int, demos: int, seed: int) -> tuple:
             demo_scene, 0.05)
 
 
-def augmented_on_ray(planner, workers: int, augmented: tuple, expected, repeats: int) -> list:
-    """Time the loss-augmented batch on ``planner``: maps made in the tasks, maps sent."""
+def rounds(ways: dict, repeats: int) -> dict:
+    """
+    Return each way's seconds over ``repeats`` rounds, each round one call of every way.
+
+    ``ways``: name -> a function to call; the first is the reference: each way's
+    ``'over_first'`` is the median over rounds of the reference's time over its own.
+    """
+    times = {name: [] for name in ways}
+    for _ in range(repeats):
+        for name, run in ways.items():
+            t0 = time.perf_counter()
+            run()
+            times[name].append(time.perf_counter() - t0)
+    first = times[next(iter(ways))]
+    return {name: {'seconds': statistics.median(t), 'all_seconds': t,
+                   'over_first': statistics.median(a / b for a, b in zip(first, t))}
+            for name, t in times.items()}
+
+
+def augmented_ways(planner, augmented: tuple, expected) -> dict:
+    """Return the loss-augmented batch on ``planner`` two ways, each checked equal to local."""
     costs, margins, demo_scene, floor = augmented
     starts, goals = margins.ends()
     remote = margins.chunk(0, len(margins))     # the paths alone: no maps made here
@@ -89,14 +106,11 @@ def augmented_on_ray(planner, workers: int, augmented: tuple, expected, repeats:
     def sent():
         return planner(augmented_costs(costs, margins.maps, demo_scene, floor), starts, goals)
 
-    rows = []
-    for name, run in (('maps made in the tasks', in_tasks), ('augmented maps sent', sent)):
+    for run in (in_tasks, sent):
         batch = run()
         for field in ('points', 'offsets', 'costs', 'values', 'status'):
             assert getattr(batch, field).tobytes() == getattr(expected, field).tobytes(), field
-        rows.append({'planner': f'ray, {workers} workers, {name}', 'workers': workers,
-                     'seconds': median_seconds(run, repeats)})
-    return rows
+    return {'maps made in the tasks': in_tasks, 'augmented maps sent': sent}
 
 
 def main(argv=None):
@@ -104,7 +118,8 @@ def main(argv=None):
     parser.add_argument('--size', type=int, default=128)
     parser.add_argument('--plans', type=int, default=400)
     parser.add_argument('--workers', default='1,2')
-    parser.add_argument('--repeats', type=int, default=5)
+    parser.add_argument('--repeats', type=int, default=9,
+                        help='rounds of the local batch and Ray, one call each')
     parser.add_argument('--early', type=int, default=6,
                         help='Ray calls after the warm-up timed on their own (the store filling)')
     parser.add_argument('--seed', type=int, default=0)
@@ -119,16 +134,18 @@ def main(argv=None):
     one_thread = median_seconds(lambda: plan_many(costs, starts, goals), args.repeats)
     numba.set_num_threads(cores)
     expected = plan_many(costs, starts, goals)
-    local_before = call_seconds(lambda: plan_many(costs, starts, goals), args.repeats)
     augmented = augmented_problems(args.size, args.plans, args.demos, args.seed)
     aug_expected = plan_loss_augmented(*augmented)       # makes the margin maps once
-    aug_rows = [{'planner': f'local, {cores} threads, maps kept', 'workers': cores,
-                 'seconds': median_seconds(lambda: plan_loss_augmented(*augmented),
-                                           args.repeats)}]
+
+    def local():
+        return plan_many(costs, starts, goals)
+
+    def local_augmented():
+        return plan_loss_augmented(*augmented)
 
     from deep_learch_ros.planning.ray_planner import RayPlanner
     overhead = None
-    ray_rows = []
+    ray_rows, local_times, aug_rows = [], [], []
     for workers in (int(w) for w in args.workers.split(',')):
         t0 = time.perf_counter()
         planner = RayPlanner('local', num_cpus=workers)
@@ -140,7 +157,9 @@ def main(argv=None):
             assert getattr(batch, name).tobytes() == getattr(expected, name).tobytes(), name
         early = median_seconds(lambda: planner(costs, starts, goals), args.early) \
             if args.early else None
-        seconds = median_seconds(lambda: planner(costs, starts, goals), args.repeats)
+        timed = rounds({'local': local, 'ray': lambda: planner(costs, starts, goals)},
+                       args.repeats)
+        local_times += timed['local']['all_seconds']
         empty = planner.ray.remote(num_cpus=1)(lambda: None)
         planner.ray.get([empty.remote() for _ in range(20)])
         t0 = time.perf_counter()
@@ -148,41 +167,43 @@ def main(argv=None):
         overhead = (time.perf_counter() - t0) / 200
         chunk = planner.chunk_size(args.plans, args.size ** 2)
         ray_rows.append({'planner': f'ray, {workers} workers', 'workers': workers,
-                         'seconds': seconds, 'first_calls_seconds': early,
+                         'seconds': timed['ray']['seconds'],
+                         'over_local': timed['ray']['over_first'],
+                         'local_seconds_beside': timed['local']['seconds'],
+                         'first_calls_seconds': early,
                          'start_seconds': started, 'warm_up_seconds': warm_up,
                          'task_overhead_ms': overhead * 1e3, 'tasks': -(-args.plans // chunk)})
-        aug_rows += augmented_on_ray(planner, workers, augmented, aug_expected, args.repeats)
+        ways = {'local': local_augmented, **augmented_ways(planner, augmented, aug_expected)}
+        for name, row in rounds(ways, args.repeats).items():
+            aug_rows.append({'planner': f'local, {cores} threads, maps kept (beside {workers})'
+                             if name == 'local' else f'ray, {workers} workers, {name}',
+                             'workers': workers,
+                             'seconds': row['seconds'], 'over_local': row['over_first']})
         planner.ray.shutdown()
-    local_after = call_seconds(lambda: plan_many(costs, starts, goals), args.repeats)
     rows = [{'planner': 'local, 1 thread', 'workers': 1, 'seconds': one_thread},
             {'planner': f'local, {cores} threads', 'workers': cores,
-             'seconds': statistics.median(local_before + local_after),
-             'before_ray_seconds': statistics.median(local_before),
-             'after_ray_seconds': statistics.median(local_after)}] + ray_rows
-    local = rows[1]['seconds']
+             'seconds': statistics.median(local_times)}] + ray_rows
+    local_seconds = rows[1]['seconds']
     for row in rows:
         row['plans_per_second'] = args.plans / row['seconds']
         row['speedup_over_1_thread'] = one_thread / row['seconds']
         row['efficiency'] = row['speedup_over_1_thread'] / row['workers']
-        row['over_local'] = local / row['seconds']
+        row.setdefault('over_local', local_seconds / row['seconds'])
         if row.get('first_calls_seconds'):
-            row['first_calls_over_local'] = local / row['first_calls_seconds']
+            row['first_calls_over_local'] = local_seconds / row['first_calls_seconds']
         print(f'{row["planner"]:>18}: {row["plans_per_second"]:8.1f} plans/s, '
               f'{row["speedup_over_1_thread"]:.2f}x one thread, efficiency '
               f'{row["efficiency"]:.2f}'
-              + (f' (before Ray {args.plans / row["before_ray_seconds"]:.1f}, after '
-                 f'{args.plans / row["after_ray_seconds"]:.1f})' if 'before_ray_seconds' in row
-                 else '')
-              + (f', {row["over_local"]:.2f}x the local batch (first calls '
-                 f'{row.get("first_calls_over_local", float("nan")):.2f}), start '
-                 f'{row["start_seconds"]:.1f} s, warm-up {row["warm_up_seconds"]:.1f}'
-                 f' s, {row["task_overhead_ms"]:.2f} ms a task' if 'start_seconds' in row
-                 else ''), flush=True)
+              + (f', {row["over_local"]:.2f}x the local batch (median of rounds; first '
+                 f'calls {row.get("first_calls_over_local", float("nan")):.2f}), '
+                 f'{row["tasks"]} tasks, start {row["start_seconds"]:.1f} s, warm-up '
+                 f'{row["warm_up_seconds"]:.1f} s, {row["task_overhead_ms"]:.2f} ms a task'
+                 if 'start_seconds' in row else ''), flush=True)
 
-    print(f'loss-augmented, {args.plans // args.demos} scenes x {args.demos} demonstrations:')
+    print(f'loss-augmented, {args.plans // args.demos} scenes x {args.demos} demonstrations '
+          '(each Ray row against the local batch in its own rounds):')
     for row in aug_rows:
         row['plans_per_second'] = args.plans / row['seconds']
-        row['over_local'] = aug_rows[0]['seconds'] / row['seconds']
         print(f'{row["planner"]:>40}: {row["plans_per_second"]:8.1f} plans/s, '
               f'{row["over_local"]:.2f}x the local batch', flush=True)
 

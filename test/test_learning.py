@@ -180,11 +180,17 @@ def test_loss_augmented_plans_made_a_few_maps_at_a_time_are_the_batch_plans():
     starts = data.demo_points[data.demo_offsets[:-1]]
     goals = data.demo_points[data.demo_offsets[1:] - 1]
     direct = plan_many(aug, starts, goals)
-    sliced = _plan_augmented_chunk(costs, MarginLoss.of(data, 1.0, 2.0), data.demo_scene,
+    sliced = _plan_augmented_chunk(costs, data.demo_scene, MarginLoss.of(data, 1.0, 2.0),
                                    starts, goals, 0.05)
+    # A task sent the maps of scenes 2 to 4 alone, its demonstrations' scenes counted from 2.
+    lo, hi = np.searchsorted(data.demo_scene, [2, 5])
+    part = _plan_augmented_chunk(costs[2:5], data.demo_scene[lo:hi] - 2, margins.chunk(lo, hi),
+                                 starts[lo:hi], goals[lo:hi], 0.05)
+    direct_part = plan_many(aug[lo:hi], starts[lo:hi], goals[lo:hi])
     for name in ('points', 'offsets', 'costs', 'values', 'status'):
         assert getattr(whole, name).tobytes() == getattr(direct, name).tobytes(), name
         assert getattr(sliced, name).tobytes() == getattr(direct, name).tobytes(), name
+        assert getattr(part, name).tobytes() == getattr(direct_part, name).tobytes(), name
     with pytest.raises(ValueError, match='floor must be positive'):
         plan_loss_augmented(costs, margins, data.demo_scene, 0.0)
 

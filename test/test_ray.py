@@ -9,7 +9,7 @@ from deep_learch_ros.learning.costmaps import planning_costs
 from deep_learch_ros.learning.functional_gradient import MarginLoss, plan_loss_augmented
 from deep_learch_ros.learning.trainer import LearchTrainer, TrainConfig
 from deep_learch_ros.planning import plan_many, PointInObstacleError
-from deep_learch_ros.planning.ray_planner import check_address, RayPlanner
+from deep_learch_ros.planning.ray_planner import check_address, map_ranges, RayPlanner
 from deep_learch_ros.worlds import DemoParams, generate_dataset
 import numpy as np
 import pytest
@@ -90,15 +90,62 @@ def test_bad_problems_raise_here_as_plan_many_raises(ray_planner):
 
 
 class _ShippedShapes(RayPlanner):
-    """A RayPlanner that notes the shape of what each call puts in the object store."""
+    """A RayPlanner that notes the maps each object it puts in the store holds."""
 
     def __init__(self, planner):
         self.__dict__.update(planner.__dict__)
-        self.shipped = []
+        self.shipped, self.events = [], []
 
-    def map_chunks(self, body, shared, chunks, progress=None):
-        self.shipped.append(shared.shape)
-        return super().map_chunks(body, shared, chunks, progress)
+    def _put(self, maps):
+        self.shipped.append(maps.copy())
+        self.events.append('put')
+        return super()._put(maps)
+
+    def _collect(self, future, progress):
+        self.events.append('collect')
+        return super()._collect(future, progress)
+
+
+def test_each_task_is_sent_the_maps_its_problems_lie_on(ray_planner):
+    rng = np.random.default_rng(8)
+    costs, starts, goals, _ = random_problems(rng, n_maps=40, n=120)
+    in_order = np.sort(rng.integers(0, 40, 120))         # every map used by 0 to 8 problems
+    spy = _ShippedShapes(ray_planner)                     # chunks of 16: 8 tasks
+    assert_same_batch(plan_many(costs, starts, goals, in_order),
+                      spy(costs, starts, goals, in_order))
+    assert len(spy.shipped) == 8
+    for k, maps in enumerate(spy.shipped):
+        used = in_order[16 * k:16 * k + 16]
+        assert np.array_equal(maps, costs[used.min():used.max() + 1])
+    # Two tasks a CPU in flight: task k's maps are put once task k - 4 has come back.
+    for k in range(8):
+        before = spy.events[:[i for i, e in enumerate(spy.events) if e == 'put'][k]]
+        assert before.count('collect') == max(0, k - 3)
+    # In no order of their maps, one object of every map serves all the tasks.
+    spy.shipped.clear()
+    shuffled = rng.permutation(in_order)
+    assert_same_batch(plan_many(costs, starts, goals, shuffled),
+                      spy(costs, starts, goals, shuffled))
+    assert len(spy.shipped) == 1 and np.array_equal(spy.shipped[0], costs)
+
+
+def test_map_ranges_span_each_chunk_and_give_up_where_chunks_interleave():
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        n_maps = int(rng.integers(1, 30))
+        index = np.sort(rng.integers(0, n_maps, int(rng.integers(1, 80))))
+        cuts = np.sort(rng.choice(np.arange(1, len(index) + 1), min(len(index), 5),
+                                  replace=False))
+        chunks = np.split(index, cuts[:-1]) if len(cuts) > 1 else [index]
+        ranges = map_ranges(chunks, n_maps)
+        # Sorted problems: a chunk's range is its least to its greatest map, and the
+        # ranges overlap at most at a boundary map each.
+        assert ranges == [(c.min(), c.max() + 1) for c in chunks]
+        assert sum(b - a for a, b in ranges) <= n_maps + len(chunks) - 1
+    # Every chunk spanning every map: sending each its range is all the maps 4 times.
+    spread = [np.array([0, 9]), np.array([1, 9]), np.array([0, 8]), np.array([2, 9])]
+    assert map_ranges(spread, 10) is None
+    assert map_ranges([np.array([3, 3]), np.array([], int)], 10) == [(3, 4), (0, 0)]
 
 
 def test_loss_augmented_plans_ship_the_scenes_maps_and_are_the_local_plans(ray_planner):
@@ -111,7 +158,13 @@ def test_loss_augmented_plans_ship_the_scenes_maps_and_are_the_local_plans(ray_p
     remote = plan_loss_augmented(costs, MarginLoss.of(data, 1.0, 2.0), data.demo_scene, 0.05,
                                  spy)
     assert_same_batch(local, remote)
-    assert spy.shipped == [costs.shape]         # N maps, not one a demonstration (D = 60)
+    # Chunks of 16 of the 60 demonstrations: each task is sent its scenes' maps, not one
+    # a demonstration, and the N maps go about once (a scene split by a cut twice).
+    assert len(spy.shipped) == 4
+    for k, maps in enumerate(spy.shipped):
+        scenes = data.demo_scene[16 * k:16 * k + 16]
+        assert np.array_equal(maps, costs[scenes.min():scenes.max() + 1])
+    assert sum(len(m) for m in spy.shipped) <= len(costs) + 3
     blocked = costs.copy()
     x, y = data.demo_points[0].astype(int)          # every cell round the first start
     blocked[data.demo_scene[0], max(y - 1, 0):y + 2, max(x - 1, 0):x + 2] = np.inf
@@ -122,11 +175,12 @@ def test_loss_augmented_plans_ship_the_scenes_maps_and_are_the_local_plans(ray_p
 def test_a_batch_is_cut_into_one_to_four_even_tasks_a_cpu(ray_planner):
     planner = _ShippedShapes(ray_planner)           # the same 2-CPU cluster, no fixed chunk
     planner.chunk = None
-    # Problems x cells against TASK_CELLS (4 million), between 2 and 8 tasks here, a
+    # Problems x cells against TASK_CELLS (16 million), between 2 and 8 tasks here, a
     # whole number a CPU:
     assert planner.chunk_size(400, 128 * 128) == 200            # 6.6 million cells: 2 tasks
-    assert planner.chunk_size(12_800, 32 * 32) == 3200          # 13 million: 3, so 4 tasks
-    assert planner.chunk_size(200, 256 * 256) == 50             # 13 million: 4 tasks
+    assert planner.chunk_size(1_600, 128 * 128) == 800          # 26 million: 2 tasks
+    assert planner.chunk_size(51_200, 32 * 32) == 12_800        # 52 million: 3, so 4 tasks
+    assert planner.chunk_size(1_000, 256 * 256) == 250          # 66 million: 4 tasks
     assert planner.chunk_size(2_000_000, 128 * 128) == 250_000  # 4 a CPU at most
     assert planner.chunk_size(10, 16 * 16) == 5                 # 1 a CPU at least
     assert planner.chunk_size(1, 16 * 16) == 1

@@ -211,8 +211,8 @@ def plan_loss_augmented(costs: np.ndarray, margins: MarginLoss, demo_scene: np.n
     ``margins`` the demonstrations' :class:`MarginLoss`; ``planner``
     :func:`plan_many` or one of its signature. On a
     :class:`~deep_learch_ros.planning.ray_planner.RayPlanner` the tasks make
-    the augmented maps of their own demonstrations from the N cost maps and the
-    paths: the same plans, bit for bit. Raises ValueError unless ``floor`` > 0, and
+    the augmented maps of their own demonstrations from their scenes' cost maps
+    and the paths: the same plans, bit for bit. Raises ValueError unless ``floor`` > 0, and
     what :func:`plan_many` raises for bad maps or end points.
     """
     if not floor > 0:           # the augmented maps must stay valid cost maps
@@ -224,13 +224,13 @@ def plan_loss_augmented(costs: np.ndarray, margins: MarginLoss, demo_scene: np.n
     # and positive (floor > 0), so the errors are plan_many's on the augmented maps.
     costs, starts, goals, demo_scene = validate_problems(costs, starts, goals, demo_scene)
     size = planner.chunk_size(len(margins), costs.shape[1] * costs.shape[2])
-    chunks = [(margins.chunk(lo, lo + size), demo_scene[lo:lo + size],
+    chunks = [(demo_scene[lo:lo + size], margins.chunk(lo, lo + size),
                starts[lo:lo + size], goals[lo:lo + size], floor)
               for lo in range(0, len(margins), size)]
     return concatenate_plans(planner.map_chunks(_plan_augmented_chunk, costs, chunks))
 
 
-def _plan_augmented_chunk(costs: np.ndarray, margins: MarginLoss, demo_scene: np.ndarray,
+def _plan_augmented_chunk(costs: np.ndarray, demo_scene: np.ndarray, margins: MarginLoss,
                           starts: np.ndarray, goals: np.ndarray, floor: float) -> BatchPlan:
     """Plan checked loss-augmented problems, their maps made :data:`TASK_MAPS` at a time."""
     parts = []

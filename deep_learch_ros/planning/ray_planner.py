@@ -3,14 +3,16 @@ Batches of Field D* problems fanned out to a Ray cluster: :class:`RayPlanner`.
 
 A :class:`RayPlanner` is called as :func:`~.field_dstar.plan_many` is and returns
 the same :class:`~.field_dstar.BatchPlan`, bit for bit: the problems are checked
-here (:func:`~.field_dstar.validate_problems`, the same errors), the cost maps go
-into the object store once a call (``ray.put``: one copy, shared by the tasks of
-a node), chunks of problems run as Ray tasks of one CPU each (numba on one
-thread), and the chunks come back in order (:func:`~.field_dstar.concatenate_plans`).
-Each problem is planned alone by the same code, so where it runs changes nothing.
-A task whose worker dies is run again (``max_retries``). :meth:`RayPlanner.map_chunks`
-runs any such body: LEARCH's loss-augmented plans send the scenes' cost maps and
-the demonstrations' paths, and each task makes its own margin maps
+here (:func:`~.field_dstar.validate_problems`, the same errors), chunks of problems
+run as Ray tasks of one CPU each (numba on one thread), each sent the cost maps
+its own problems lie on (:func:`map_ranges`: one object a task, put just before
+the task is submitted, so a node fetches its tasks' maps alone and the store
+holds those of the tasks in flight), and the chunks come back in order
+(:func:`~.field_dstar.concatenate_plans`). Each problem is planned alone by the
+same code, so where it runs changes nothing. A task whose worker dies is run
+again (``max_retries``). :meth:`RayPlanner.map_chunks` runs any such body:
+LEARCH's loss-augmented plans send the scenes' cost maps and the demonstrations'
+paths, and each task makes its own margin maps
 (:func:`~deep_learch_ros.learning.functional_gradient.plan_loss_augmented`).
 
 Ray is imported only when a planner is made (``--ray`` on the command line,
@@ -29,14 +31,21 @@ and ``RAY_USAGE_STATS_ENABLED=0`` everywhere, unless the environment already
 says otherwise.
 """
 
+import collections
 import math
 import os
 import socket
 
+import numpy as np
+
 from .field_dstar import BatchPlan, concatenate_plans, plan_validated, validate_problems
 
-#: Map cells (problems x cells a map) a Ray task should plan at least: about 0.1 s.
-TASK_CELLS = 4_000_000
+#: Map cells (problems x cells a map) a Ray task should plan at least: about a second of
+#: one core (64 ns a cell at 128x128 here), against a task's own 3 to 6 ms on this machine.
+TASK_CELLS = 16_000_000
+
+#: Tasks a CPU of the cluster in flight at once: the maps of the rest wait in the driver.
+IN_FLIGHT_PER_CPU = 2
 
 #: Addresses that mean a Ray on this machine, reached over loopback only.
 LOOPBACK = ('local', 'auto', '127.0.0.1', 'localhost')
@@ -113,11 +122,34 @@ def _use_token_if_there_is_one() -> None:
     maybe_enable_token_auth_if_token_available(warn_if_disabled=False)
 
 
-def _run_chunk(body, shared, *chunk):
-    """Return ``body(shared, *chunk)`` on one numba thread (every Ray task of a planner)."""
+def map_ranges(indices: list, n_maps: int) -> list | None:
+    """
+    Return the maps ``[a, b)`` each chunk's problems lie on, or None where they interleave.
+
+    ``indices``: a chunk's map indices [n] each (of ``n_maps`` maps). A chunk's
+    range runs from its least index to its greatest. None where the ranges hold
+    more than ``n_maps + len(indices)`` maps in all: the problems are in no order
+    of their maps, and sending each task its range would send the maps several
+    times over; one object of every map then serves all the tasks. Problems in
+    their maps' order (one map a problem, or a scene's demonstrations together)
+    share at most a map at each boundary.
+    """
+    ranges = [(int(i.min()), int(i.max()) + 1) if len(i) else (0, 0) for i in indices]
+    if sum(b - a for a, b in ranges) > n_maps + len(indices):
+        return None
+    return ranges
+
+
+def _plan_chunk(maps, map_index, starts, goals) -> BatchPlan:
+    """Plan a chunk of checked problems (:func:`plan_validated`) on its maps."""
+    return plan_validated(maps, starts, goals, map_index)
+
+
+def _run_chunk(body, maps, *chunk):
+    """Return ``body(maps, *chunk)`` on one numba thread (every Ray task of a planner)."""
     import numba
     numba.set_num_threads(1)
-    return body(shared, *chunk)
+    return body(maps, *chunk)
 
 
 class RayPlanner:
@@ -143,13 +175,13 @@ class RayPlanner:
         Return the problems a task for a batch of ``total`` on maps of ``cells`` cells.
 
         The batch is cut into between one and four tasks a CPU of the cluster, as
-        many as give each task :data:`TASK_CELLS` map cells or more to plan (about
-        0.1 s; a task's own cost is about a millisecond, and on this 2-core machine,
-        beside Ray's own processes, four tasks a CPU of 128x128 problems planned at
-        0.83 to 0.86 of the local batch where one a CPU did at 0.92 to 0.95), rounded
-        up to a whole number a CPU (3 tasks on 2 CPUs left one to run alone: 200
-        plans of 256x256 at 0.71 of the local batch), and cut evenly. ``chunk``,
-        where given, is used instead.
+        many as give each task :data:`TASK_CELLS` map cells or more to plan (about a
+        second; on this 2-core machine a task's own cost, from the end of one to the
+        start of the next on a worker, is 3 to 6 ms, and 1,600 plans of 128x128 in 6
+        to 8 tasks ran at 0.95 to 0.96 of the local batch, in 2 at 0.98), rounded up
+        to a whole number a CPU (3 tasks on 2 CPUs left one to run alone: 200 plans of
+        256x256 at 0.71 of the local batch), and cut evenly. ``chunk``, where given,
+        is used instead.
         """
         if self.chunk:
             return self.chunk
@@ -166,23 +198,49 @@ class RayPlanner:
             return concatenate_plans([])
         chunk = self.chunk_size(total, costs.shape[1] * costs.shape[2])
         return concatenate_plans(self.map_chunks(
-            plan_validated, costs, [(starts[lo:lo + chunk], goals[lo:lo + chunk],
-                                     map_index[lo:lo + chunk])
-                                    for lo in range(0, total, chunk)], progress))
+            _plan_chunk, costs, [(map_index[lo:lo + chunk], starts[lo:lo + chunk],
+                                  goals[lo:lo + chunk]) for lo in range(0, total, chunk)],
+            progress))
 
-    def map_chunks(self, body, shared, chunks, progress=None) -> list:
+    def map_chunks(self, body, maps, chunks, progress=None) -> list:
         """
-        Return ``[body(shared, *c) for c in chunks]``, each call a Ray task of one CPU.
+        Return ``[body(maps[a:b], index - a, *rest) for index, *rest in chunks]`` as Ray tasks.
 
-        ``shared`` (the cost maps) goes into the object store once; ``body`` is a
-        module-level function (the workers import it); the results come back in
-        the chunks' order, ``progress(len(result))`` after each.
+        ``maps`` [M, H, W]; a chunk's first item, ``index`` [n], the maps its
+        problems lie on, and ``a:b`` their :func:`map_ranges` range, put in the
+        object store as the task's own object just before it is submitted (where
+        the chunks interleave, one object of all ``maps`` and ``a`` = 0 for every
+        task). ``body`` is a module-level function (the workers import it). At most
+        :data:`IN_FLIGHT_PER_CPU` tasks a CPU are in flight: the next is put and
+        submitted as the oldest comes back, and a result's maps leave the store
+        with it. The results come back in the chunks' order, ``progress(len(result))``
+        after each.
         """
-        shared = self.ray.put(shared)
-        futures = [self._task.remote(body, shared, *chunk) for chunk in chunks]
-        parts = []
-        for future in futures:          # in order: the batch is the problems' order
-            parts.append(self.ray.get(future))
-            if progress is not None:
-                progress(len(parts[-1]))
+        ranges = map_ranges([chunk[0] for chunk in chunks], len(maps))
+        everything = self._put(maps) if ranges is None else None
+        # A cluster has a CPU at least: asking it (0.45 ms) pays only for more chunks.
+        window = IN_FLIGHT_PER_CPU * (self.cpus() if len(chunks) > IN_FLIGHT_PER_CPU else 1)
+        in_flight, parts = collections.deque(), []
+        for k, (index, *rest) in enumerate(chunks):
+            if len(in_flight) >= window:
+                parts.append(self._collect(in_flight.popleft(), progress))
+            if ranges is None:
+                shipped, first = everything, 0
+            else:
+                first, last = ranges[k]
+                shipped = self._put(maps[first:last])
+            in_flight.append(self._task.remote(body, shipped, np.asarray(index) - first, *rest))
+        while in_flight:                # in order: the batch is the problems' order
+            parts.append(self._collect(in_flight.popleft(), progress))
         return parts
+
+    def _put(self, maps: np.ndarray):
+        """Return a reference to ``maps`` in the object store (one copy)."""
+        return self.ray.put(maps)
+
+    def _collect(self, future, progress):
+        """Return the result of ``future``; ``progress(len(result))`` where given."""
+        result = self.ray.get(future)
+        if progress is not None:
+            progress(len(result))
+        return result
