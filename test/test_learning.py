@@ -15,7 +15,8 @@ from deep_learch_ros.learning.checkpoint import (CheckpointError, load_checkpoin
 from deep_learch_ros.learning.costmaps import planning_costs, reference_costs
 from deep_learch_ros.learning.functional_gradient import (_plan_augmented_chunk,
                                                           augmented_costs, margin_map,
-                                                          MarginLoss, occupied_targets,
+                                                          margin_table, MarginLoss,
+                                                          occupied_targets,
                                                           plan_loss_augmented,
                                                           regression_targets, squared_distances,
                                                           TASK_MAPS)
@@ -119,6 +120,23 @@ def test_margin_loss_maps_chunks_and_cache_are_each_demonstrations_margin_map():
         assert margins.chunk(lo, hi).maps.tobytes() == expected[lo:hi].tobytes()
     cache[keys[3]] = np.full(shape, 9.0, np.float32)            # a kept map is used as kept
     assert (MarginLoss.of(data, 0.7, 1.5, keys, cache).maps[3] == 9.0).all()
+
+
+def test_a_margin_looked_up_in_the_table_is_the_margin_evaluated_bit_for_bit():
+    rng = np.random.default_rng(12)
+    for shape, scale, sigma in (((128, 128), 1.0, 2.0), ((40, 96), 0.3, 0.7),
+                                ((64, 64), 2.5, 9.0), ((7, 5), 1.0, 0.05)):
+        table = margin_table(shape, scale, sigma)
+        assert table.dtype == np.float32 and len(table) == sum(shape) ** 2 + 1
+        for _ in range(12):
+            path = rng.uniform(0, 1, (int(rng.integers(1, 30)), 2)) * shape[::-1]
+            looked_up = margin_map(path, shape, scale, sigma, table)
+            assert looked_up.tobytes() == margin_map(path, shape, scale, sigma).tobytes()
+        # Every squared distance a map can hold, the featureless map's (H + W)^2 included.
+        s = np.arange(len(table))
+        np.testing.assert_allclose(table, scale * (1 - np.exp(-s / (2 * sigma ** 2))),
+                                   rtol=1e-6, atol=1e-7)
+        assert table[0] == 0
 
 
 def test_a_growing_stream_makes_each_margin_map_once_and_forgets_dropped_ones():

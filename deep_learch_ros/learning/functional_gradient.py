@@ -49,20 +49,22 @@ def squared_distances(feature: np.ndarray) -> np.ndarray:
     """
     h, w = feature.shape
     g = np.empty((h, w), np.int64)          # -1: no feature in the column
-    for x in range(w):
-        last = -1
-        for y in range(h):
+    last = np.full(w, -1, np.int64)         # the nearest feature row so far, each column
+    for y in range(h):                      # the columns swept a row at a time: in memory order
+        for x in range(w):
             if feature[y, x]:
-                last = y
-            g[y, x] = y - last if last >= 0 else -1
-        last = -1
-        for y in range(h - 1, -1, -1):
+                last[x] = y
+            g[y, x] = y - last[x] if last[x] >= 0 else -1
+    last[:] = -1
+    for y in range(h - 1, -1, -1):
+        for x in range(w):
             if feature[y, x]:
-                last = y
-            if last >= 0 and (g[y, x] < 0 or last - y < g[y, x]):
-                g[y, x] = last - y
+                last[x] = y
+            if last[x] >= 0 and (g[y, x] < 0 or last[x] - y < g[y, x]):
+                g[y, x] = last[x] - y
     out = np.full((h, w), (h + w) ** 2, np.int64)
     apex = np.empty(w, np.int64)            # the envelope's parabolas, left to right
+    lift = np.empty(w, np.int64)            # each one's g^2 + apex^2
     start = np.empty(w, np.float64)         # where each begins to be the lowest
     for y in range(h):
         k = -1
@@ -70,37 +72,60 @@ def squared_distances(feature: np.ndarray) -> np.ndarray:
             if g[y, q] < 0:
                 continue
             height = g[y, q] ** 2 + q * q
+            cross = -np.inf
             while k >= 0:               # drop the parabolas q lies below from their start on
-                p = apex[k]
-                cross = (height - g[y, p] ** 2 - p * p) / (2.0 * (q - p))
+                cross = (height - lift[k]) / (2.0 * (q - apex[k]))
                 if cross > start[k]:
                     break
+                cross = -np.inf
                 k -= 1
             k += 1
             apex[k] = q
-            if k == 0:
-                start[k] = -np.inf
-            else:
-                p = apex[k - 1]
-                start[k] = (height - g[y, p] ** 2 - p * p) / (2.0 * (q - p))
+            lift[k] = height
+            start[k] = cross            # where q crosses the one before it (none: -inf)
         j = 0
         for x in range(w if k >= 0 else 0):
             while j < k and start[j + 1] < x:
                 j += 1
-            out[y, x] = (x - apex[j]) ** 2 + g[y, apex[j]] ** 2
+            out[y, x] = (x - apex[j]) ** 2 + lift[j] - apex[j] * apex[j]
     return out
 
 
-def margin_map(path: np.ndarray, shape, scale: float, sigma: float) -> np.ndarray:
+def margin_values(squared: np.ndarray, scale: float, sigma: float) -> np.ndarray:
+    """
+    Return the margin loss (float32, ``squared``'s shape) at squared distances ``squared``.
+
+    ``l = scale * (1 - exp(-d^2 / (2 sigma^2)))``, ``d = sqrt(squared)`` in cells.
+    """
+    d = np.sqrt(np.asarray(squared).astype(np.float64))
+    return (scale * (1.0 - np.exp(-d ** 2 / (2.0 * sigma ** 2)))).astype(np.float32)
+
+
+def margin_table(shape, scale: float, sigma: float) -> np.ndarray:
+    """
+    Return :func:`margin_values` [(H + W)^2 + 1] of every squared distance a map can hold.
+
+    Up to :func:`squared_distances`' ``(H + W)^2`` where a map has no feature. Each
+    entry is the same ufuncs on the same float64 value as on a map, so looking a
+    map's distances up in it gives its margins bit for bit, at a sixth of the time
+    at 128x128 (one gather against six passes over the map).
+    """
+    h, w = shape
+    return margin_values(np.arange((h + w) ** 2 + 1), scale, sigma)
+
+
+def margin_map(path: np.ndarray, shape, scale: float, sigma: float,
+               table: np.ndarray = None) -> np.ndarray:
     """
     Return the margin loss l [H, W] of one demonstration (float32).
 
     ``l(x) = scale * (1 - exp(-d(x)^2 / (2 sigma^2)))``, ``d`` the distance in
     cells from x to the nearest cell the demonstration passes through.
+    ``table``: :func:`margin_table` of ``shape``, ``scale`` and ``sigma``, to look
+    the loss up (the same values) instead of evaluating it.
     """
-    on_path = cell_lengths(path, shape) > 0
-    d = np.sqrt(squared_distances(on_path).astype(np.float64))
-    return (scale * (1.0 - np.exp(-d ** 2 / (2.0 * sigma ** 2)))).astype(np.float32)
+    squared = squared_distances(cell_lengths(path, shape) > 0)
+    return margin_values(squared, scale, sigma) if table is None else table[squared]
 
 
 class MarginLoss:
@@ -150,17 +175,17 @@ class MarginLoss:
     def maps(self) -> np.ndarray:
         """Return the margin maps [D, H, W] float32 (made on first use, then kept)."""
         if self._maps is None:
-            maps = []
+            maps = np.empty((len(self), *self.shape), dtype=np.float32)
+            table = margin_table(self.shape, self.scale, self.sigma) if len(self) else None
             for d in range(len(self)):
                 key = None if self.cache is None else self.keys[d]
                 margin = None if key is None else self.cache.get(key)
                 if margin is None:
-                    margin = margin_map(self.path(d), self.shape, self.scale, self.sigma)
+                    margin = margin_map(self.path(d), self.shape, self.scale, self.sigma, table)
                     if key is not None:
                         self.cache[key] = margin
-                maps.append(margin)
-            self._maps = (np.stack(maps) if maps
-                          else np.empty((0, *self.shape), dtype=np.float32))
+                maps[d] = margin
+            self._maps = maps
         return self._maps
 
 
