@@ -15,8 +15,11 @@ of 52 MB took 20 to 25 ms in the first six calls here, 6 to 7 after), so the
 Then ``--repeats`` rounds, each one call of the local batch on every core and
 one on Ray: the ratio is the median of the rounds' ratios, so a machine that
 drifts (a bare call moved by a fifth within minutes here) moves both sides of
-each. The Ray batches are checked equal to the local one. The overhead of a
-task is the round trip of an empty task, over 200 of them.
+each. The Ray batches are checked equal to the local one. A task's overhead is
+timed two ways: the round trip of an empty task over 200 in flight (Ray's
+throughput), and its latency, from one task's end to the next one's start on the
+same worker (tasks that spin 50 ms, 6 a round on the workers, medians of 8
+rounds): what a worker loses to each task beyond its first.
 
 Then LEARCH's loss-augmented plans (``--demos`` a scene, so ``--plans`` / ``--demos``
 scenes; their demonstrations the local plans between random points on them),
@@ -29,7 +32,7 @@ sent whole. All three checked equal.
 From them, the planning of one LEARCH iteration of 100,000 scenes x 20
 demonstrations (2 million plans) at this map size on 16 and 64 cores: plans
 times the one-core time a plan, over the cores, over the measured parallel
-efficiency of the largest worker count here, plus the task overheads.
+efficiency of the largest worker count here, plus each core's tasks' latency.
 """
 
 import argparse
@@ -73,6 +76,28 @@ def augmented_problems(size: int, n: int, demos: int, seed: int) -> tuple:
                       rng.uniform(0, size, (len(demo_scene), 2)), demo_scene)
     return (costs, MarginLoss(paths.points, paths.offsets, (size, size), 1.0, 2.0),
             demo_scene, 0.05)
+
+
+def _spin(seconds: float) -> tuple:
+    """Spin ``seconds``; return (start, end) wall-clock times and the process id."""
+    t0 = time.time()
+    while time.time() - t0 < seconds:
+        pass
+    return t0, time.time(), os.getpid()
+
+
+def task_latency(ray, rounds: int = 8, tasks: int = 6, seconds: float = 0.05) -> float:
+    """Return the median seconds from a task's end to the next one's start on its worker."""
+    spin = ray.remote(num_cpus=1)(_spin)
+    gaps = []
+    for _ in range(rounds):
+        by_worker = {}
+        for start, end, pid in ray.get([spin.remote(seconds) for _ in range(tasks)]):
+            by_worker.setdefault(pid, []).append((start, end))
+        for runs in by_worker.values():
+            runs.sort()
+            gaps += [b[0] - a[1] for a, b in zip(runs, runs[1:])]
+    return statistics.median(gaps)
 
 
 def rounds(ways: dict, repeats: int) -> dict:
@@ -144,7 +169,7 @@ def main(argv=None):
         return plan_loss_augmented(*augmented)
 
     from deep_learch_ros.planning.ray_planner import RayPlanner
-    overhead = None
+    latency = None
     ray_rows, local_times, aug_rows = [], [], []
     for workers in (int(w) for w in args.workers.split(',')):
         t0 = time.perf_counter()
@@ -165,6 +190,7 @@ def main(argv=None):
         t0 = time.perf_counter()
         planner.ray.get([empty.remote() for _ in range(200)])
         overhead = (time.perf_counter() - t0) / 200
+        latency = task_latency(planner.ray)
         chunk = planner.chunk_size(args.plans, args.size ** 2)
         ray_rows.append({'planner': f'ray, {workers} workers', 'workers': workers,
                          'seconds': timed['ray']['seconds'],
@@ -172,7 +198,8 @@ def main(argv=None):
                          'local_seconds_beside': timed['local']['seconds'],
                          'first_calls_seconds': early,
                          'start_seconds': started, 'warm_up_seconds': warm_up,
-                         'task_overhead_ms': overhead * 1e3, 'tasks': -(-args.plans // chunk)})
+                         'task_overhead_ms': overhead * 1e3, 'task_latency_ms': latency * 1e3,
+                         'tasks': -(-args.plans // chunk)})
         ways = {'local': local_augmented, **augmented_ways(planner, augmented, aug_expected)}
         for name, row in rounds(ways, args.repeats).items():
             aug_rows.append({'planner': f'local, {cores} threads, maps kept (beside {workers})'
@@ -197,7 +224,8 @@ def main(argv=None):
               + (f', {row["over_local"]:.2f}x the local batch (median of rounds; first '
                  f'calls {row.get("first_calls_over_local", float("nan")):.2f}), '
                  f'{row["tasks"]} tasks, start {row["start_seconds"]:.1f} s, warm-up '
-                 f'{row["warm_up_seconds"]:.1f} s, {row["task_overhead_ms"]:.2f} ms a task'
+                 f'{row["warm_up_seconds"]:.1f} s, {row["task_overhead_ms"]:.2f} ms a task '
+                 f'(200 in flight), {row["task_latency_ms"]:.1f} ms from one to the next'
                  if 'start_seconds' in row else ''), flush=True)
 
     print(f'loss-augmented, {args.plans // args.demos} scenes x {args.demos} demonstrations '
@@ -213,7 +241,7 @@ def main(argv=None):
     projection = {}
     for c in (16, 64):
         tasks = 4 * c
-        projection[c] = plans * per_plan / c / efficiency + tasks * (overhead or 0) / c
+        projection[c] = plans * per_plan / c / efficiency + tasks * (latency or 0) / c
         print(f'one LEARCH iteration, 100,000 scenes x 20 demonstrations of {args.size}x'
               f'{args.size} on {c} cores: planning {projection[c] / 60:.1f} min '
               f'({per_plan * 1e3:.2f} ms a plan on one core, efficiency {efficiency:.2f})')

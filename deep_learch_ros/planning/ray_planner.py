@@ -41,7 +41,7 @@ import numpy as np
 from .field_dstar import BatchPlan, concatenate_plans, plan_validated, validate_problems
 
 #: Map cells (problems x cells a map) a Ray task should plan at least: about a second of
-#: one core (64 ns a cell at 128x128 here), against a task's own 3 to 6 ms on this machine.
+#: one core (64 ns a cell at 128x128 here), against a task's own 2 to 6 ms on this machine.
 TASK_CELLS = 16_000_000
 
 #: Tasks a CPU of the cluster in flight at once: the maps of the rest wait in the driver.
@@ -177,7 +177,7 @@ class RayPlanner:
         The batch is cut into between one and four tasks a CPU of the cluster, as
         many as give each task :data:`TASK_CELLS` map cells or more to plan (about a
         second; on this 2-core machine a task's own cost, from the end of one to the
-        start of the next on a worker, is 3 to 6 ms, and 1,600 plans of 128x128 in 6
+        start of the next on a worker, is 2 to 6 ms, and 1,600 plans of 128x128 in 6
         to 8 tasks ran at 0.95 to 0.96 of the local batch, in 2 at 0.98), rounded up
         to a whole number a CPU (3 tasks on 2 CPUs left one to run alone: 200 plans of
         256x256 at 0.71 of the local batch), and cut evenly. ``chunk``, where given,
