@@ -107,8 +107,8 @@ def margin_table(shape, scale: float, sigma: float) -> np.ndarray:
 
     Up to :func:`squared_distances`' ``(H + W)^2`` where a map has no feature. Each
     entry is the same ufuncs on the same float64 value as on a map, so looking a
-    map's distances up in it gives its margins bit for bit, at a sixth of the time
-    at 128x128 (one gather against six passes over the map).
+    map's distances up in it gives its margins bit for bit: at 128x128 42 us a map
+    against 155 evaluated (one gather against six passes), the table itself 0.63 ms.
     """
     h, w = shape
     return margin_values(np.arange((h + w) ** 2 + 1), scale, sigma)
