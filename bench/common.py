@@ -21,16 +21,11 @@ def write_report(path: str, report: dict) -> None:
     print(f'wrote {path}')
 
 
-def call_seconds(fn, repeats: int) -> list:
-    """Return the wall-clock seconds of each of ``repeats`` calls of ``fn()``."""
+def median_seconds(fn, repeats: int) -> float:
+    """Return the median wall-clock seconds of ``repeats`` calls of ``fn()``."""
     times = []
     for _ in range(repeats):
         t0 = time.perf_counter()
         fn()
         times.append(time.perf_counter() - t0)
-    return times
-
-
-def median_seconds(fn, repeats: int) -> float:
-    """Return the median wall-clock seconds of ``repeats`` calls of ``fn()``."""
-    return statistics.median(call_seconds(fn, repeats))
+    return statistics.median(times)

@@ -136,7 +136,8 @@ class MarginLoss:
     ``points[offsets[d]:offsets[d + 1]]``; ``shape`` (H, W). :attr:`maps` [D, H, W]
     float32 are made on first use and kept; with ``cache`` (a dict) and ``keys``
     (one hashable a demonstration), each map is looked up there first and stored
-    there once made.
+    there once made. Maps are made from :attr:`table`, itself made once (and handed
+    to the chunks made after it).
     """
 
     def __init__(self, points: np.ndarray, offsets: np.ndarray, shape, scale: float,
@@ -147,6 +148,7 @@ class MarginLoss:
         self.scale, self.sigma = float(scale), float(sigma)
         self.keys, self.cache = keys, cache
         self._maps = None
+        self._table = None
 
     @classmethod
     def of(cls, dataset, scale: float, sigma: float, keys=None, cache=None) -> 'MarginLoss':
@@ -166,22 +168,31 @@ class MarginLoss:
         return self.points[self.offsets[d]:self.offsets[d + 1]]
 
     def chunk(self, lo: int, hi: int) -> 'MarginLoss':
-        """Return the margin loss of demonstrations ``lo`` to ``hi`` (no cache)."""
+        """Return the margins of demonstrations ``lo`` to ``hi`` (no cache; the table if made)."""
         offsets = self.offsets[lo:hi + 1]
-        return MarginLoss(self.points[offsets[0]:offsets[-1]], offsets - offsets[0],
+        part = MarginLoss(self.points[offsets[0]:offsets[-1]], offsets - offsets[0],
                           self.shape, self.scale, self.sigma)
+        part._table = self._table
+        return part
+
+    @property
+    def table(self) -> np.ndarray:
+        """Return :func:`margin_table` of this shape, scale and sigma (made on first use)."""
+        if self._table is None:
+            self._table = margin_table(self.shape, self.scale, self.sigma)
+        return self._table
 
     @property
     def maps(self) -> np.ndarray:
         """Return the margin maps [D, H, W] float32 (made on first use, then kept)."""
         if self._maps is None:
             maps = np.empty((len(self), *self.shape), dtype=np.float32)
-            table = margin_table(self.shape, self.scale, self.sigma) if len(self) else None
             for d in range(len(self)):
                 key = None if self.cache is None else self.keys[d]
                 margin = None if key is None else self.cache.get(key)
                 if margin is None:
-                    margin = margin_map(self.path(d), self.shape, self.scale, self.sigma, table)
+                    margin = margin_map(self.path(d), self.shape, self.scale, self.sigma,
+                                        self.table)
                     if key is not None:
                         self.cache[key] = margin
                 maps[d] = margin
@@ -259,6 +270,7 @@ def _plan_augmented_chunk(costs: np.ndarray, demo_scene: np.ndarray, margins: Ma
                           starts: np.ndarray, goals: np.ndarray, floor: float) -> BatchPlan:
     """Plan checked loss-augmented problems, their maps made :data:`TASK_MAPS` at a time."""
     parts = []
+    margins.table               # made once here, handed to every slice below
     for lo in range(0, len(margins), TASK_MAPS):
         hi = min(lo + TASK_MAPS, len(margins))
         aug = augmented_costs(costs, margins.chunk(lo, hi).maps, demo_scene[lo:hi], floor)
