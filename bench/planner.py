@@ -21,9 +21,14 @@ sys.path.insert(0, os.path.join(os.path.dirname(__file__), '..'))
 
 from common import default_out, median_seconds, write_report  # noqa: E402
 
-from deep_learch_ros.planning import field_dstar, plan, plan_many  # noqa: E402
+from deep_learch_ros.planning import plan, plan_many, Workspace  # noqa: E402
 from deep_learch_ros.planning.geometry import pad_cost  # noqa: E402
 from deep_learch_ros.planning.grid_graph import corner_graph  # noqa: E402
+from deep_learch_ros.planning.interpolation import DIRS, SQRT2  # noqa: E402
+from deep_learch_ros.planning.queues import (bucket_next, bucket_pop, bucket_push,  # noqa: E402
+                                             heap_pop, heap_push)
+from deep_learch_ros.planning.search import finite_range, search_begin, search_values  # noqa: E402
+from deep_learch_ros.planning.workspace import new_workspace  # noqa: E402
 import numba  # noqa: E402
 import numpy as np  # noqa: E402
 from scipy.sparse.csgraph import dijkstra  # noqa: E402
@@ -43,10 +48,9 @@ def plain_dijkstra(padded, gx, gy):
     """
     w = padded.shape[1] - 2
     nw = w + 3
-    work = field_dstar.new_workspace(padded.shape[0] - 2, w)
+    work = new_workspace(padded.shape[0] - 2, w)
     key, value, closed, heap_keys, heap_items, cells, _, links, buckets, queue = work
-    size = field_dstar._search_begin(padded, gx, gy, work, 0.0, 0.0, 0.0,
-                                     *field_dstar._finite_range(padded))
+    size = search_begin(padded, gx, gy, work, 0.0, 0.0, 0.0, *finite_range(padded))
     width = queue[0]
     mask = int(queue[1])
     current = int(queue[2])
@@ -55,8 +59,8 @@ def plain_dijkstra(padded, gx, gy):
     cell_a = np.empty(8, dtype=np.int64)      # cells beside the move s -> node, from s
     cell_b = np.empty(8, dtype=np.int64)
     for m in range(8):
-        di = field_dstar._DIRS[m, 0]
-        dj = field_dstar._DIRS[m, 1]
+        di = DIRS[m, 0]
+        dj = DIRS[m, 1]
         offset[m] = di * nw + dj
         if di != 0 and dj != 0:
             cell_a[m] = cell_b[m] = min(di, 0) * nw + min(dj, 0)
@@ -68,10 +72,10 @@ def plain_dijkstra(padded, gx, gy):
             cell_b[m] = min(di, 0) * nw
     while size > 0:
         if mask == 0:
-            _, node, size = field_dstar._heap_pop(heap_keys, heap_items, size)
+            _, node, size = heap_pop(heap_keys, heap_items, size)
         else:
-            current = field_dstar._bucket_next(buckets, current, mask)
-            node = field_dstar._bucket_pop(heap_items, links, buckets, current & mask)
+            current = bucket_next(buckets, current, mask)
+            node = bucket_pop(heap_items, links, buckets, current & mask)
             size -= 1
         if closed[node]:
             continue
@@ -83,16 +87,16 @@ def plain_dijkstra(padded, gx, gy):
             if closed[s]:
                 continue
             if m & 1:
-                v = g + field_dstar.SQRT2 * cells[s + cell_a[m]]
+                v = g + SQRT2 * cells[s + cell_a[m]]
             else:
                 v = g + min(cells[s + cell_a[m]], cells[s + cell_b[m]])
             if v < key[s]:
                 key[s] = v
                 if mask == 0:
-                    size = field_dstar._heap_push(heap_keys, heap_items, size, v, s)
+                    size = heap_push(heap_keys, heap_items, size, v, s)
                 else:
-                    used = field_dstar._bucket_push(heap_items, links, buckets, used,
-                                                    int(v / width) & mask, s)
+                    used = bucket_push(heap_items, links, buckets, used,
+                                       int(v / width) & mask, s)
                     size += 1
     return value
 
@@ -109,7 +113,7 @@ def main(argv=None):
     # Compile outside the timings.
     plan(np.ones((4, 4)), (0, 0), (4, 4))
     plan_many(np.ones((2, 4, 4)), [(0, 0), (0, 0)], [(4, 4), (4, 4)])
-    field_dstar.search_values(pad_cost(np.ones((4, 4))), 4.0, 4.0)
+    search_values(pad_cost(np.ones((4, 4))), 4.0, 4.0)
     plain_dijkstra(pad_cost(np.ones((4, 4))), 4.0, 4.0)
 
     rows = []
@@ -119,7 +123,7 @@ def main(argv=None):
         goal = (size, size)
         # As a planner that plans again keeps its workspace (the planner node keeps one a
         # thread); the fresh column makes the search's arrays anew each plan.
-        workspace = field_dstar.Workspace()
+        workspace = Workspace()
         fdstar = median_seconds(lambda: plan(cost, (0, 0), goal, workspace), args.repeats)
         fresh = median_seconds(lambda: plan(cost, (0, 0), goal), args.repeats)
 
@@ -130,7 +134,7 @@ def main(argv=None):
         scipy_t = median_seconds(scipy_dijkstra, args.repeats)
         padded = pad_cost(cost)
         goal_x = goal_y = float(size)
-        search_t = median_seconds(lambda: field_dstar.search_values(padded, goal_x, goal_y),
+        search_t = median_seconds(lambda: search_values(padded, goal_x, goal_y),
                                   args.repeats)
         floor_t = median_seconds(lambda: plain_dijkstra(padded, goal_x, goal_y), args.repeats)
         nodes = (size + 1) ** 2

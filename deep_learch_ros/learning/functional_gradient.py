@@ -24,10 +24,10 @@ import numba
 import numpy as np
 
 from ..planning import cell_lengths, plan_many
-from ..planning.field_dstar import (BatchPlan, concatenate_plans, plan_validated,
-                                    validate_problems)
+from ..planning.field_dstar import plan_validated, validate_problems
 from ..planning.geometry import signed_cell_lengths
 from ..planning.ray_planner import RayPlanner
+from ..planning.results import BatchPlan, concatenate_plans
 from ..worlds.occupancy import OCCUPIED
 
 #: Demonstrations whose augmented maps a Ray task holds at once (8 MB at 64x64).

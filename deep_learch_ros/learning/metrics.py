@@ -8,8 +8,8 @@ import numpy as np
 from .costmaps import planning_costs
 from .functional_gradient import plan_loss_augmented
 from ..planning import plan_many
-from ..planning.field_dstar import OK
 from ..planning.geometry import path_costs
+from ..planning.results import OK
 from ..worlds.occupancy import OCCUPIED
 
 

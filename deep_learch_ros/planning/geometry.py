@@ -354,3 +354,20 @@ def path_costs(costs: np.ndarray, points: np.ndarray, offsets: np.ndarray,
                     np.ascontiguousarray(offsets, dtype=np.int64),
                     np.ascontiguousarray(map_index, dtype=np.int64), out)
     return out
+
+
+@numba.njit(cache=True, nogil=True)
+def touching_range(v, n):
+    """Cells along one axis (n of them) whose closure holds coordinate v."""
+    f = int(math.floor(v))
+    if v == f:
+        return max(f - 1, 0), min(f, n - 1)
+    return f, f
+
+
+@numba.njit(cache=True, nogil=True)
+def touching_cells(x, y, h, w):
+    """Cells whose closure holds (x, y): (r0, r1, c0, c1), inclusive ranges."""
+    r0, r1 = touching_range(y, h)
+    c0, c1 = touching_range(x, w)
+    return r0, r1, c0, c1

@@ -2,13 +2,13 @@
 Batches of Field D* problems fanned out to a Ray cluster: :class:`RayPlanner`.
 
 A :class:`RayPlanner` is called as :func:`~.field_dstar.plan_many` is and returns
-the same :class:`~.field_dstar.BatchPlan`, bit for bit: the problems are checked
+the same :class:`~.results.BatchPlan`, bit for bit: the problems are checked
 here (:func:`~.field_dstar.validate_problems`, the same errors), chunks of problems
 run as Ray tasks of one CPU each (numba on one thread), each sent the cost maps
 its own problems lie on (:func:`map_ranges`: one object a task, put just before
 the task is submitted, so a node fetches its tasks' maps alone and the store
 holds those of the tasks in flight), and the chunks come back in order
-(:func:`~.field_dstar.concatenate_plans`). Each problem is planned alone by the
+(:func:`~.results.concatenate_plans`). Each problem is planned alone by the
 same code, so where it runs changes nothing. A task whose worker dies is run
 again (``max_retries``). :meth:`RayPlanner.map_chunks` runs any such body:
 LEARCH's loss-augmented plans send the scenes' cost maps and the demonstrations'
@@ -38,7 +38,8 @@ import socket
 
 import numpy as np
 
-from .field_dstar import BatchPlan, concatenate_plans, plan_validated, validate_problems
+from .field_dstar import plan_validated, validate_problems
+from .results import BatchPlan, concatenate_plans
 
 #: Map cells (problems x cells a map) a Ray task should plan at least: about a second of
 #: one core (64 ns a cell at 128x128 here), against a task's own 2 to 6 ms on this machine.

@@ -5,7 +5,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..planning import plan_many
-from ..planning.field_dstar import OK
+from ..planning.results import OK
 
 
 @dataclass(frozen=True)
