@@ -30,7 +30,7 @@ setup(
             'planner = deep_learch_ros.nodes.planner:main',
             'demonstrator = deep_learch_ros.nodes.demonstrator:main',
             'learner = deep_learch_ros.nodes.learner:main',
-            'deep-learch-graph = deep_learch_ros.nodes.graph_runner:main',
+            'deep-learch-graph = deep_learch_ros.graph.runner:main',
         ],
     },
 )

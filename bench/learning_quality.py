@@ -44,10 +44,10 @@ from common import default_out, write_report  # noqa: E402
 
 from deep_learch_ros.learning.costmaps import reference_costs  # noqa: E402
 from deep_learch_ros.learning.functional_gradient import MarginLoss  # noqa: E402
+from deep_learch_ros.learning.inference import predict_costs  # noqa: E402
 from deep_learch_ros.learning.metrics import evaluate, untied_rank_ceilings  # noqa: E402
 from deep_learch_ros.learning.quality import ahead_behind_share, edge_excess  # noqa: E402
-from deep_learch_ros.learning.trainer import (LearchTrainer, predict_costs,  # noqa: E402
-                                              TrainConfig)
+from deep_learch_ros.learning.trainer import LearchTrainer, TrainConfig  # noqa: E402
 from deep_learch_ros.worlds import generate_dataset, KINDS  # noqa: E402
 from deep_learch_ros.worlds.dataset import split_scenes  # noqa: E402
 from deep_learch_ros.worlds.other_shapes import FAMILIES, other_shapes_dataset  # noqa: E402

@@ -31,12 +31,12 @@ sys.path.insert(0, os.path.join(os.path.dirname(__file__), '..'))
 
 from common import default_out, write_report  # noqa: E402
 
-from deep_learch_ros.nodes.conversions import (cost_to_values, make_grid, make_path,  # noqa
-                                               make_pose, metres_to_grid, values_to_cost)
-from deep_learch_ros.nodes.qos import DEMONSTRATIONS, LATCHED, SERVICE_QUEUE  # noqa: E402
-from deep_learch_ros.nodes.scripting import NodeProcesses, rss_mb, StatusCache  # noqa
-from deep_learch_ros.nodes.spin import spin_until  # noqa: E402
+from deep_learch_ros.graph.scripting import NodeProcesses, rss_mb, StatusCache  # noqa
 from deep_learch_ros.planning import plan, PlanningError  # noqa: E402
+from deep_learch_ros.ros.conversions import (cost_to_values, make_grid, make_path,  # noqa
+                                             make_pose, metres_to_grid, values_to_cost)
+from deep_learch_ros.ros.qos import DEMONSTRATIONS, LATCHED, SERVICE_QUEUE  # noqa: E402
+from deep_learch_ros.ros.spin import spin_until  # noqa: E402
 from nav_msgs.msg import OccupancyGrid, Path  # noqa: E402
 from nav_msgs.srv import GetPlan  # noqa: E402
 import numpy as np  # noqa: E402

@@ -33,8 +33,9 @@ sys.path.insert(0, os.path.join(os.path.dirname(__file__), '..'))
 from common import default_out, write_report  # noqa: E402
 
 from deep_learch_ros.learning.config import NETWORKS, PRECISIONS, TrainConfig  # noqa: E402
-from deep_learch_ros.learning.trainer import (  # noqa: E402
-    LearchTrainer, masked_regression_loss, projection_autocast)
+from deep_learch_ros.learning.projection import (  # noqa: E402
+    masked_regression_loss, projection_autocast)
+from deep_learch_ros.learning.trainer import LearchTrainer  # noqa: E402
 from deep_learch_ros.worlds import DemoParams, generate_dataset  # noqa: E402
 from deep_learch_ros.worlds.generate import params_with  # noqa: E402
 import numpy as np  # noqa: E402

@@ -37,13 +37,13 @@ sys.path.insert(0, os.path.join(os.path.dirname(__file__), '..'))
 
 from common import default_out, write_report  # noqa: E402
 
+from deep_learch_ros.graph.scripting import cpu_seconds, StatusCache  # noqa: E402
 from deep_learch_ros.install_paths import program  # noqa: E402
-from deep_learch_ros.nodes.conversions import (cost_to_values, make_grid,  # noqa: E402
-                                               make_pose, metres_to_grid, values_to_cost)
-from deep_learch_ros.nodes.qos import DEMONSTRATIONS, LATCHED  # noqa: E402
-from deep_learch_ros.nodes.scripting import cpu_seconds, StatusCache  # noqa: E402
-from deep_learch_ros.nodes.spin import spin_until  # noqa: E402
 from deep_learch_ros.planning import plan, Workspace  # noqa: E402
+from deep_learch_ros.ros.conversions import (cost_to_values, make_grid, make_pose,  # noqa: E402
+                                             metres_to_grid, values_to_cost)
+from deep_learch_ros.ros.qos import DEMONSTRATIONS, LATCHED  # noqa: E402
+from deep_learch_ros.ros.spin import spin_until  # noqa: E402
 from deep_learch_ros.worlds import generate_dataset  # noqa: E402
 from deep_learch_ros.worlds.generate import params_with  # noqa: E402
 from nav_msgs.msg import OccupancyGrid, Path  # noqa: E402

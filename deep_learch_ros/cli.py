@@ -193,7 +193,8 @@ def cmd_train(args) -> int:
     from .learning.checkpoint import CheckpointError
     from .learning.experiment import run_experiment
     from .learning.networks import GridSizeError
-    from .learning.trainer import bfloat16_is_emulated, EMULATED_BFLOAT16, resolve_device
+    from .learning.inference import resolve_device
+    from .learning.projection import bfloat16_is_emulated, EMULATED_BFLOAT16
     dataset = _load_dataset(args.data)
     inner_steps = getattr(args, 'inner_steps', None)
     if inner_steps is not None:
@@ -250,7 +251,7 @@ def _training_figures(runs, dataset, out, device):
     best = max((n for n in runs if n != 'single_step'),
                key=lambda n: runs[n][0].inner_steps, default='single_step')
     from .learning.costmaps import planning_costs
-    from .learning.trainer import held_out_costs
+    from .learning.inference import held_out_costs
     costs, val, _ = held_out_costs(load_checkpoint(checkpoint_path(out, best)), dataset,
                                    device)
     shown = list(range(min(3, val.n_scenes)))
@@ -265,7 +266,7 @@ def cmd_evaluate(args) -> int:
     from .learning.checkpoint import CheckpointError, load_checkpoint
     from .learning.functional_gradient import MarginLoss
     from .learning.metrics import evaluate
-    from .learning.trainer import held_out_costs
+    from .learning.inference import held_out_costs
     dataset = _load_dataset(args.data)
     try:
         state = load_checkpoint(args.checkpoint)

@@ -2,10 +2,10 @@
 
 import time
 
+from deep_learch_ros.graph.scripting import StatusCache
 from deep_learch_ros.install_paths import share_file
-from deep_learch_ros.nodes.qos import LATCHED
-from deep_learch_ros.nodes.scripting import StatusCache
-from deep_learch_ros.nodes.spin import spin_until
+from deep_learch_ros.ros.qos import LATCHED
+from deep_learch_ros.ros.spin import spin_until
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import OccupancyGrid
 from nav_msgs.srv import GetPlan

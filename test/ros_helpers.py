@@ -3,7 +3,7 @@
 import itertools
 import os
 
-from deep_learch_ros.nodes.spin import spin_until
+from deep_learch_ros.ros.spin import spin_until
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import MultiThreadedExecutor

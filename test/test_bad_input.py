@@ -10,13 +10,13 @@ and the learner's training process start once); each case uses fresh stamps.
 import itertools
 import math
 
-from deep_learch_ros.nodes.conversions import make_grid, make_path, make_pose, stamp_key
+from deep_learch_ros.graph.scripting import StatusCache
 from deep_learch_ros.nodes.demonstrator import Demonstrator
 from deep_learch_ros.nodes.learner import LearnerNode
 from deep_learch_ros.nodes.planner import PlannerNode
-from deep_learch_ros.nodes.qos import DEMONSTRATIONS, EVERY_SCENE
-from deep_learch_ros.nodes.scripting import StatusCache
 from deep_learch_ros.planning import plan
+from deep_learch_ros.ros.conversions import make_grid, make_path, make_pose, stamp_key
+from deep_learch_ros.ros.qos import DEMONSTRATIONS, EVERY_SCENE
 from nav_msgs.msg import OccupancyGrid, Path
 from nav_msgs.srv import GetPlan
 import numpy as np
@@ -286,7 +286,7 @@ def test_expert_demonstrations_sent_in_metres_are_all_kept(kind):
     ulp into the obstacle beside the edge it follows.)
     """
     from deep_learch_ros.learning.online import polyline_in_grid, SceneRecord
-    from deep_learch_ros.nodes.training_process import decode_demonstration
+    from deep_learch_ros.online_training.process import decode_demonstration
     from deep_learch_ros.worlds import generate_dataset
     from deep_learch_ros.worlds.generate import params_with
     data = generate_dataset(kind, 40, 0, params_with(32))

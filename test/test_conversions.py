@@ -3,11 +3,10 @@
 import math
 
 from builtin_interfaces.msg import Time
-from deep_learch_ros.learning.online import stable_split
-from deep_learch_ros.nodes.conversions import (check_grid, cost_to_values, grid_to_metres,
-                                               GridMessageError, make_grid, make_path,
-                                               metres_to_grid, path_points, values_to_cost)
-from deep_learch_ros.nodes.scene_buffer import serialized_stamp_key
+from deep_learch_ros.online_training.scene_buffer import serialized_stamp_key
+from deep_learch_ros.ros.conversions import (check_grid, cost_to_values, grid_to_metres,
+                                             GridMessageError, make_grid, make_path,
+                                             metres_to_grid, path_points, values_to_cost)
 from nav_msgs.msg import Path
 import numpy as np
 import pytest
@@ -82,11 +81,3 @@ def test_the_stamp_is_read_from_serialized_bytes():
     msg.header.stamp = Time(sec=123456, nanosec=789)
     msg.header.frame_id = 'a_long_frame_name'
     assert serialized_stamp_key(serialize_message(msg)) == 123456 * 10 ** 9 + 789
-
-
-def test_stable_split_keeps_scenes_where_they_were():
-    keys = np.arange(10 ** 9, 10 ** 9 + 200) * 997
-    train, val = stable_split(keys, 0.2)
-    assert 20 < len(val) < 60 and len(train) + len(val) == 200
-    train2, val2 = stable_split(keys[:150], 0.2)
-    assert set(keys[val2]) == set(keys[val]) & set(keys[:150])

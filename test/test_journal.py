@@ -3,7 +3,8 @@
 import struct
 import zlib
 
-from deep_learch_ros.nodes.journal import DEMO, Journal, JournalError, MAGIC, read_journal, SCENE
+from deep_learch_ros.online_training.journal import (DEMO, Journal, JournalError, MAGIC,
+                                                     read_journal, SCENE)
 import pytest
 
 RECORDS = [(SCENE, b'scene-0' * 30), (DEMO, b'\x00\x01demo'), (DEMO, b''), (SCENE, b'x' * 5000)]

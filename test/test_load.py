@@ -8,12 +8,12 @@ memory stays within the caps.
 
 import time
 
-from deep_learch_ros.nodes.conversions import (cost_to_values, make_grid, make_path,
-                                               make_pose, metres_to_grid, values_to_cost)
-from deep_learch_ros.nodes.qos import DEMONSTRATIONS, LATCHED, SERVICE_QUEUE
-from deep_learch_ros.nodes.scene_buffer import SceneBuffer
-from deep_learch_ros.nodes.scripting import cpu_seconds, NodeProcesses, rss_mb, StatusCache
+from deep_learch_ros.graph.scripting import cpu_seconds, NodeProcesses, rss_mb, StatusCache
+from deep_learch_ros.online_training.scene_buffer import SceneBuffer
 from deep_learch_ros.planning import plan, PlanningError
+from deep_learch_ros.ros.conversions import (cost_to_values, make_grid, make_path, make_pose,
+                                             metres_to_grid, values_to_cost)
+from deep_learch_ros.ros.qos import DEMONSTRATIONS, LATCHED, SERVICE_QUEUE
 from nav_msgs.msg import OccupancyGrid, Path as PathMsg
 from nav_msgs.srv import GetPlan
 import numpy as np

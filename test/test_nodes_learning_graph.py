@@ -7,16 +7,16 @@ import subprocess
 import sys
 import time
 
+from deep_learch_ros.graph.scripting import StatusCache
 from deep_learch_ros.install_paths import program
 from deep_learch_ros.learning.checkpoint import load_checkpoint
-from deep_learch_ros.nodes.conversions import make_grid, make_path
 from deep_learch_ros.nodes.demonstrator import Demonstrator
 from deep_learch_ros.nodes.learner import LearnerNode
 from deep_learch_ros.nodes.planner import PlannerNode
-from deep_learch_ros.nodes.qos import DEMONSTRATIONS, LATCHED
-from deep_learch_ros.nodes.scripting import StatusCache
 from deep_learch_ros.nodes.world_publisher import WorldPublisher
 from deep_learch_ros.planning import path_cost
+from deep_learch_ros.ros.conversions import make_grid, make_path
+from deep_learch_ros.ros.qos import DEMONSTRATIONS, LATCHED
 from deep_learch_ros.worlds import generate_dataset
 from deep_learch_ros.worlds.generate import params_with
 from diagnostic_msgs.msg import DiagnosticArray
@@ -71,7 +71,7 @@ def test_demonstrator_asks_the_expert_and_stamps_paths_with_the_scene(graph):
     for _ in range(2):
         graph.call(trigger, Trigger.Request())
     assert graph.spin_until(lambda: len(demos) >= 10, timeout=30)
-    from deep_learch_ros.nodes.conversions import grid_values, path_points, values_to_cost
+    from deep_learch_ros.ros.conversions import grid_values, path_points, values_to_cost
     for msg in demos:
         key = msg.header.stamp.sec * 10 ** 9 + msg.header.stamp.nanosec
         assert key in grids, 'a demonstration names no scene'
@@ -189,7 +189,7 @@ def _set(graph, probe, node, **values):
     return graph.call(client, request).results
 
 
-def test_learner_settings_change_at_run_time_and_a_resume_keeps_the_network(graph, tmp_path):
+def test_learner_settings_change_at_run_time_and_resume_keeps_the_network(graph, tmp_path):
     checkpoint = tmp_path / 'learner.pt'
     _, learner, probe = _learning_graph(graph, checkpoint)
     trigger = probe.create_client(Trigger, '/world_publisher/next')
@@ -582,8 +582,8 @@ def test_whole_graph_learns_validation_loss_falls_over_iterations(tmp_path):
     each. On a machine loaded by two training runs it reached 4 iterations in 240 s,
     and it failed so in a clean clone's suite run beside one: the wait is 480 s.)
     """
-    from deep_learch_ros.nodes.graph_runner import default_config, start_graph, stop_graph
-    from deep_learch_ros.nodes.graph_runner import Watcher
+    from deep_learch_ros.graph.runner import default_config, start_graph, stop_graph
+    from deep_learch_ros.graph.runner import Watcher
     env = ros_env()
     n_scenes = 24
     procs = start_graph(default_config(), env, str(tmp_path), extra={

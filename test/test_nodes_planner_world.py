@@ -6,12 +6,12 @@ import sys
 import time
 
 from deep_learch_ros.install_paths import program
-from deep_learch_ros.nodes.conversions import (cost_to_values, make_grid, make_pose,
-                                               path_points, values_to_cost)
 from deep_learch_ros.nodes.planner import PlannerNode
-from deep_learch_ros.nodes.qos import LATCHED
 from deep_learch_ros.nodes.world_publisher import WorldPublisher
 from deep_learch_ros.planning import plan
+from deep_learch_ros.ros.conversions import (cost_to_values, make_grid, make_pose, path_points,
+                                             values_to_cost)
+from deep_learch_ros.ros.qos import LATCHED
 from deep_learch_ros.worlds import make_scene
 from deep_learch_ros.worlds.generate import params_with, scene_streams
 from nav_msgs.msg import OccupancyGrid
@@ -274,7 +274,7 @@ rclpy.shutdown()
 HANGING_TEARDOWN = """
 import time
 from rclpy.node import Node
-from deep_learch_ros.nodes.spin import run_node
+from deep_learch_ros.ros.spin import run_node
 run_node(lambda: Node('hangs'), before_destroy=lambda node: time.sleep(30))
 """
 

@@ -50,7 +50,7 @@ def test_graph_overrides_beat_the_parameter_files_wildcards():
     from rclpy.context import Context
     from rclpy.node import Node
     from deep_learch_ros.install_paths import share_file
-    from deep_learch_ros.nodes.graph_runner import node_scoped
+    from deep_learch_ros.graph.runner import node_scoped
     assert node_scoped('world_publisher', ['-p', 'rate:=0.0', '-r', 'a:=b']) == \
         ['-p', 'world_publisher:rate:=0.0', '-r', 'a:=b']
     context = Context()

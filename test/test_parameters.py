@@ -130,7 +130,7 @@ def test_every_node_declares_ranges_or_read_only_for_its_numbers():
     ('learner', 'width:=0', 'width must be at least 1'),
     ('learner', 'eta:=fast', 'eta'),
 ])
-def test_a_bad_setting_at_start_up_ends_the_node_with_one_line(script, arg, message):
+def test_a_bad_setting_at_startup_ends_the_node_with_one_line(script, arg, message):
     proc = subprocess.run([program(script), '--ros-args', '-p', arg], env=ros_env(),
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2, proc.stderr[-2000:]

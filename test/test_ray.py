@@ -148,7 +148,7 @@ def test_map_ranges_span_each_chunk_and_give_up_where_chunks_interleave():
     assert map_ranges([np.array([3, 3]), np.array([], int)], 10) == [(3, 4), (0, 0)]
 
 
-def test_loss_augmented_plans_ship_the_scenes_maps_and_are_the_local_plans(ray_planner):
+def test_ray_loss_augmented_plans_ship_scene_maps_and_equal_local_ones(ray_planner):
     data = generate_dataset('fully_observable', 10, 3, demo_params=DemoParams(per_scene=6))
     costs = planning_costs(np.random.default_rng(1).uniform(1, 5, data.occupancy.shape),
                            data.occupancy, True)
@@ -172,7 +172,7 @@ def test_loss_augmented_plans_ship_the_scenes_maps_and_are_the_local_plans(ray_p
         plan_loss_augmented(blocked, margins, data.demo_scene, 0.05, spy)
 
 
-def test_a_batch_is_cut_into_one_to_four_even_tasks_a_cpu(ray_planner):
+def test_a_batch_is_cut_into_one_to_four_tasks_per_cpu(ray_planner):
     planner = _ShippedShapes(ray_planner)           # the same 2-CPU cluster, no fixed chunk
     planner.chunk = None
     # Problems x cells against TASK_CELLS (16 million), between 2 and 8 tasks here, a

@@ -11,6 +11,7 @@ import pickle
 import tempfile
 import zipfile
 
+import numpy as np
 import torch
 
 FORMAT = 'deep_learch_checkpoint'
@@ -62,3 +63,13 @@ def load_checkpoint(path: str) -> dict:
     if missing:
         raise CheckpointError(f'{path}: incomplete checkpoint, missing {", ".join(missing)}')
     return state
+
+
+def data_fingerprint(dataset) -> dict:
+    """Return what identifies a data set: kind, sizes, seed and a checksum of its demos."""
+    if dataset.is_stream:
+        return {'kind': dataset.kind, 'size': list(dataset.occupancy.shape[1:])}
+    return {'kind': dataset.kind, 'n_scenes': int(dataset.n_scenes),
+            'size': list(dataset.occupancy.shape[1:]), 'seed': int(dataset.params['seed']),
+            'n_demos': int(dataset.n_demos),
+            'demo_cost_sum': float(np.round(dataset.demo_cost.sum(), 6))}

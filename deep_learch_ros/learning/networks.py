@@ -222,7 +222,7 @@ class HeadingReach(nn.Module):
     :data:`LEAK` below ``t``), so cells at 0 still learn (without it the branch dies at
     once); the output is bounded by ``BOUND tanh(. / BOUND)``, above the truth's
     heading term (at most log 7 = 1.95 in log-cost on the moving-object set).
-    :func:`.trainer.masked_regression_loss` pulls its mean towards 0 (an L1 term,
+    :func:`.projection.masked_regression_loss` pulls its mean towards 0 (an L1 term,
     ``heading_sparsity``) where the paths do not hold it up.
 
     Without it, four ``conv_only`` layers see 4 cells past the heading pixels and price

@@ -31,63 +31,19 @@ import numpy as np
 import torch
 
 from .augmentation import N_SYMMETRIES, symmetry_cells, turned_batch
-from .checkpoint import CheckpointError
+from .checkpoint import CheckpointError, data_fingerprint
 from .config import LATER_SETTINGS, NETWORK_SETTINGS, TrainConfig
 from .costmaps import planning_costs
-from .encoding import CHANNELS, encode_occupancy
+from .encoding import encode_occupancy
 from .functional_gradient import (MarginLoss, occupied_targets, plan_loss_augmented,
                                   regression_targets)
+from .inference import memory_format_for, network_for, predict_costs, resolve_device
 from .metrics import demo_lengths, evaluate
-from .networks import build_network, network_padding
+from .networks import network_padding
+from .projection import add_penalty_gradients, masked_regression_loss, projection_autocast
 from ..planning import plan_many
 from ..planning.geometry import path_costs
 from ..worlds.dataset import split_scenes
-
-
-@torch.no_grad()
-def predict_costs(net, inputs: torch.Tensor, batch: int = 256) -> np.ndarray:
-    """
-    Return costs [N, H, W] (float64, numpy) of ``net`` in eval mode for inputs [N, C, H, W].
-
-    ``inputs`` may also be occupancy int8 [N, H, W]; they are then encoded and
-    moved to the network's device.
-    """
-    net.eval()
-    if inputs.ndim == 3:
-        inputs = torch.from_numpy(encode_occupancy(np.asarray(inputs)))
-    inputs = inputs.to(next(net.parameters()).device)
-    return np.concatenate([net(inputs[k:k + batch]).double().cpu().numpy()
-                           for k in range(0, len(inputs), batch)])
-
-
-def data_fingerprint(dataset) -> dict:
-    """Return what identifies a data set: kind, sizes, seed and a checksum of its demos."""
-    if dataset.is_stream:
-        return {'kind': dataset.kind, 'size': list(dataset.occupancy.shape[1:])}
-    return {'kind': dataset.kind, 'n_scenes': int(dataset.n_scenes),
-            'size': list(dataset.occupancy.shape[1:]), 'seed': int(dataset.params['seed']),
-            'n_demos': int(dataset.n_demos),
-            'demo_cost_sum': float(np.round(dataset.demo_cost.sum(), 6))}
-
-
-def resolve_device(name: str) -> torch.device:
-    """Map 'auto' to CUDA when present, else CPU; refuse CUDA when there is none."""
-    if name == 'auto':
-        return torch.device('cuda' if torch.cuda.is_available() else 'cpu')
-    if name.startswith('cuda') and not torch.cuda.is_available():
-        raise ValueError('--device cuda was asked for, but torch sees no CUDA device')
-    return torch.device(name)
-
-
-def memory_format_for(device: torch.device) -> torch.memory_format:
-    """
-    Return the networks' memory layout on ``device``: channels-last on CPU, else PyTorch's.
-
-    Channels-last convolutions: 1.2 to 1.4x an eager step on CPU, compiled the same.
-    Every network placed on a device takes it (the trainer's, one read from a
-    checkpoint): on some CPUs the two layouts' kernels round differently.
-    """
-    return torch.channels_last if device.type == 'cpu' else torch.contiguous_format
 
 
 class _Split:
@@ -417,115 +373,3 @@ class LearchTrainer:
             raise CheckpointError(f'the checkpoint has a bad generator state ({exc})')
         self.iteration = int(state['iteration'])
         self.history = [dict(row) for row in state['history']]
-
-
-#: What the CLI and the learner say when bfloat16 is asked for where it is emulated.
-EMULATED_BFLOAT16 = ('this CPU has no bfloat16 arithmetic (AVX-512 BF16 or AMX): precision '
-                     'bfloat16 is emulated, about 9x slower a projection step than float32 '
-                     '(267 against 30 ms, measured on a 2-core AMD EPYC with AVX2)')
-
-
-def bfloat16_is_emulated(device: torch.device) -> bool:
-    """Tell whether bfloat16 on ``device`` is a CPU's emulation (no AVX-512 BF16, no AMX)."""
-    if torch.device(device).type != 'cpu':
-        return False
-    try:
-        return not (torch.cpu._is_avx512_bf16_supported() or torch.cpu._is_amx_tile_supported())
-    except AttributeError:          # a torch that cannot tell: say nothing
-        return False
-
-
-def projection_autocast(device: torch.device, precision: str):
-    """Return the autocast context of the projection's step at ``precision`` on ``device``."""
-    return torch.autocast(device.type, dtype=torch.bfloat16, enabled=precision == 'bfloat16')
-
-
-def masked_regression_loss(net, x: torch.Tensor, y: torch.Tensor, m: torch.Tensor,
-                           log_space: bool = True, sparsity: float = 0.0) -> torch.Tensor:
-    """
-    Return ``1/2 mean over m of (log c - y)^2`` for inputs x [B, C, H, W].
-
-    y [B, H, W] are log-cost targets (costs when not ``log_space``), m [B, H, W]
-    the cells that have one. The mean is a masked sum over a fixed-size tensor
-    (not ``[m]`` indexing, whose size changes batch to batch), so a compiled
-    graph is reused. Plus ``sparsity`` times the mean over every cell of the
-    network's sparse term (:meth:`.networks.CostNetwork.body_terms`), if it has one.
-    """
-    pred, term = net.outputs(x, log_space)
-    err = torch.where(m, pred - y, 0.0)
-    loss = 0.5 * (err ** 2).sum() / m.sum()
-    if sparsity and term is not None:
-        loss = loss + sparsity * term.mean()
-    return loss
-
-
-def add_penalty_gradients(params: list, anchor: list, proximal: float,
-                          weight_decay: float) -> None:
-    """
-    Add the gradients of ``proximal/2 |w - w_t|^2 + weight_decay/2 |w|^2`` to ``params``.
-
-    ``proximal (w - w_t) + weight_decay w``, one fused update over all tensors
-    (the same step as putting the two terms in the loss, without the autograd
-    graph of a sum over every parameter tensor).
-    """
-    used = [(p, a) for p, a in zip(params, anchor) if p.grad is not None]
-    if not used:
-        return
-    grads = [p.grad for p, _ in used]
-    weights = [p for p, _ in used]
-    with torch.no_grad():
-        if proximal:
-            torch._foreach_add_(grads, torch._foreach_sub(weights, [a for _, a in used]),
-                                alpha=proximal)
-        if weight_decay:
-            torch._foreach_add_(grads, weights, alpha=weight_decay)
-
-
-def network_for(config: TrainConfig, size: int):
-    """Return a fresh network of ``config``'s architecture for size x size grids."""
-    return build_network(config.model, len(CHANNELS), size, config.width, config.cost_floor,
-                         head='exp' if config.exponentiated else 'softplus',
-                         upsample=config.upsample, dilated=config.dilated,
-                         layers=config.layers, padding=config.padding,
-                         heading_reach=config.heading_reach,
-                         heading_channel=CHANNELS.index('heading'))
-
-
-def held_out_costs(state: dict, dataset, device: str = 'cpu', scenes: str = 'validation'):
-    """
-    Return (learned costs [N, H, W], the data set they are for, the run's TrainConfig).
-
-    ``state``: a checkpoint dict. ``scenes='validation'`` and a data set that is the
-    checkpoint's own (its fingerprint): the held-out scenes of the run's split;
-    otherwise every scene. Raises :class:`CheckpointError` as
-    :func:`network_from_checkpoint` does.
-    """
-    net, config = network_from_checkpoint(state, dataset.occupancy.shape[1], device)
-    if scenes == 'validation' and state['data'] == data_fingerprint(dataset):
-        _, val = split_scenes(dataset.n_scenes, config.validation_fraction, config.split_seed)
-        dataset = dataset.subset(val)
-    return predict_costs(net, dataset.occupancy), dataset, config
-
-
-def network_from_checkpoint(state: dict, size: int, device: str = 'cpu'):
-    """
-    Return (network in eval mode, TrainConfig) rebuilt from a checkpoint dict.
-
-    Raises :class:`CheckpointError` if the settings or weights do not make a
-    network of their own architecture, or it cannot take ``size`` grids.
-    """
-    try:
-        config = TrainConfig.from_dict(dict(state['config']))
-    except (ValueError, TypeError) as exc:
-        raise CheckpointError(f'the checkpoint has bad settings ({exc})')
-    try:
-        net = network_for(config, size)
-    except ValueError as exc:
-        raise CheckpointError(f'the checkpoint network cannot take {size}x{size} grids ({exc})')
-    try:
-        net.load_state_dict(state['model_state'])
-    except (RuntimeError, KeyError, TypeError) as exc:
-        raise CheckpointError(f'the checkpoint weights do not fit a {config.model} network '
-                              f'({str(exc).splitlines()[0][:150]})')
-    device = resolve_device(device)
-    return net.to(device, memory_format=memory_format_for(device)).eval(), config

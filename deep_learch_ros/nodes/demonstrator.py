@@ -25,11 +25,11 @@ import numpy as np
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 
-from .conversions import (grid_to_metres, grid_values, GridMessageError, LETHAL, stamp_key)
-from .diagnostics import DEMONSTRATOR_STATUS, make_status
-from .parameters import declare, float_range, int_range
-from .qos import DEMONSTRATIONS, EVERY_SCENE
-from .spin import run_node
+from ..ros.conversions import (grid_to_metres, grid_values, GridMessageError, LETHAL, stamp_key)
+from ..ros.diagnostics import DEMONSTRATOR_STATUS, make_status
+from ..ros.parameters import declare, float_range, int_range
+from ..ros.qos import DEMONSTRATIONS, EVERY_SCENE
+from ..ros.spin import run_node
 from ..worlds.demonstrations import draw_pairs
 
 

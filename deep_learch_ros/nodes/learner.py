@@ -36,23 +36,23 @@ from rclpy.task import Future
 from std_srvs.srv import Trigger
 import torch
 
-from .conversions import cost_to_values, grid_values, GridMessageError, make_grid, stamp_key
-from .diagnostics import LEARNER_STATUS, make_status
-from .journal import Journal, JournalError, read_journal, SCENE
-from .lifecycle import autostart, declare_autostart
-from .parameters import declare, float_range, int_range
-from .qos import DEMONSTRATIONS, EVERY_SCENE, LATCHED
-from .scene_buffer import SceneBuffer
-from .spin import run_node
-from .trainer_client import TrainerClient, TrainerDied
-from .training_protocol import Step
 from ..learning.checkpoint import CheckpointError, load_checkpoint
+from ..learning.config import TrainConfig
 from ..learning.costmaps import planning_costs
+from ..learning.inference import network_from_checkpoint, predict_costs, resolve_device
 from ..learning.online import Saved, Trained
-from ..learning.trainer import (bfloat16_is_emulated, EMULATED_BFLOAT16,
-                                network_from_checkpoint, predict_costs, resolve_device,
-                                TrainConfig)
+from ..learning.projection import bfloat16_is_emulated, EMULATED_BFLOAT16
+from ..online_training.client import TrainerClient, TrainerDied
+from ..online_training.journal import Journal, JournalError, read_journal, SCENE
+from ..online_training.protocol import Step
+from ..online_training.scene_buffer import SceneBuffer
 from ..planning.ray_planner import check_address
+from ..ros.conversions import cost_to_values, grid_values, GridMessageError, make_grid, stamp_key
+from ..ros.diagnostics import LEARNER_STATUS, make_status
+from ..ros.lifecycle import autostart, declare_autostart
+from ..ros.parameters import declare, float_range, int_range
+from ..ros.qos import DEMONSTRATIONS, EVERY_SCENE, LATCHED
+from ..ros.spin import run_node
 
 # The node's defaults, as in config/deep_learch.yaml: online, scenes keep arriving:
 # fewer projection steps per iteration than offline.

@@ -28,15 +28,15 @@ from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 
-from .conversions import (grid_to_metres, grid_values, GridMessageError, make_path,
-                          metres_to_grid, stamp_key, values_to_cost)
-from .diagnostics import make_status, PLANNER_STATUS
-from .lifecycle import autostart, declare_autostart
-from .parameters import declare, float_range, int_range
-from .qos import EVERY_SCENE, SERVICE_QUEUE
-from .spin import events_executor, run_node
 from ..planning import plan, PlanningError, Workspace
 from ..planning.errors import NoPathError, PointOutsideMapError
+from ..ros.conversions import (grid_to_metres, grid_values, GridMessageError, make_path,
+                               metres_to_grid, stamp_key, values_to_cost)
+from ..ros.diagnostics import make_status, PLANNER_STATUS
+from ..ros.lifecycle import autostart, declare_autostart
+from ..ros.parameters import declare, float_range, int_range
+from ..ros.qos import EVERY_SCENE, SERVICE_QUEUE
+from ..ros.spin import events_executor, run_node
 
 
 #: Why a request got an empty path, each counted as ``refused_<why>``: a bad

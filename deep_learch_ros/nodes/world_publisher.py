@@ -16,11 +16,11 @@ from rclpy.node import Node
 from rclpy.time import Time
 from std_srvs.srv import Trigger
 
-from .conversions import cost_to_values, make_grid
-from .diagnostics import make_status, WORLD_STATUS
-from .parameters import declare, float_range, int_range
-from .qos import EVERY_SCENE
-from .spin import run_node
+from ..ros.conversions import cost_to_values, make_grid
+from ..ros.diagnostics import make_status, WORLD_STATUS
+from ..ros.parameters import declare, float_range, int_range
+from ..ros.qos import EVERY_SCENE
+from ..ros.spin import run_node
 from ..worlds import DatasetError, KINDS, load_dataset, make_scene
 from ..worlds.generate import params_with, scene_streams
 

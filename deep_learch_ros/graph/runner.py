@@ -30,11 +30,11 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from std_srvs.srv import Trigger
 
-from .conversions import grid_values, make_pose, path_points, stamp_key, values_to_cost
-from .diagnostics import learner_status
-from .qos import DEMONSTRATIONS, LATCHED
-from .spin import spin_until
 from ..install_paths import program, share_file
+from ..ros.conversions import grid_values, make_pose, path_points, stamp_key, values_to_cost
+from ..ros.diagnostics import learner_status
+from ..ros.qos import DEMONSTRATIONS, LATCHED
+from ..ros.spin import spin_until
 
 # The demonstrator waits for two subscribers on demonstrations: the learner and the
 # runner's watcher (demonstrations are volatile: made before both listen, one is lost).

@@ -22,7 +22,7 @@ import signal
 import threading
 import time
 
-from .training_protocol import Answer, Save, Step, Stop, Stopped, Unknown
+from .protocol import Answer, Save, Step, Stop, Stopped, Unknown
 from ..threads import limit_threads, spare_cores
 
 
@@ -30,7 +30,7 @@ def decode_demonstration(data: bytes):
     """Return (points [n, 2] in metres, frame_id, None), or (None, '', 'unreadable')."""
     from nav_msgs.msg import Path
     from rclpy.serialization import deserialize_message
-    from .conversions import path_points
+    from ..ros.conversions import path_points
     try:
         msg = deserialize_message(data, Path)
     except Exception:             # whatever the bytes: refused, counted

@@ -9,8 +9,8 @@ waits for each answer, noticing when the process dies (:class:`TrainerDied`).
 import multiprocessing
 import threading
 
-from .training_process import trainer_main
-from .training_protocol import Save, Step, Stop
+from .process import trainer_main
+from .protocol import Save, Step, Stop
 
 #: Seconds each step of :meth:`TrainerClient.close` waits (the answer, the exit).
 STOP_WAIT_S = 0.5

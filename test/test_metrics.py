@@ -1,111 +1,28 @@
-"""Learned-cost quality: symmetries, lethal occupied cells, scale-free loss, references."""
+"""Quality metrics and reference costs against closed forms and direct computations."""
 
 import itertools
+import math
 
-from deep_learch_ros.learning.augmentation import (grid_symmetry, N_SYMMETRIES,
-                                                   symmetry_cells, turned_batch)
 from deep_learch_ros.learning.costmaps import reference_costs
-from deep_learch_ros.learning.functional_gradient import MarginLoss, regression_targets
-from deep_learch_ros.learning.metrics import (evaluate, rank_correlation, untied_rank_ceiling,
-                                              untied_rank_ceilings)
+from deep_learch_ros.learning.functional_gradient import MarginLoss
+from deep_learch_ros.learning.metrics import (evaluate, path_distances, rank_correlation,
+                                              untied_rank_ceiling, untied_rank_ceilings)
 from deep_learch_ros.learning.trainer import LearchTrainer, TrainConfig
 from deep_learch_ros.planning import plan_many
 from deep_learch_ros.planning.geometry import path_costs
-from deep_learch_ros.worlds import DemoParams, generate_dataset
-from deep_learch_ros.worlds.generate import params_with
+from deep_learch_ros.worlds import DemoParams
 from deep_learch_ros.worlds.occupancy import OCCUPIED
 from deep_learch_ros.worlds.true_cost import CostParams
 from grid_checks import assert_path_respects_walls
+from learning_cases import small_dataset
 import numpy as np
 import pytest
 from scipy.ndimage import distance_transform_edt
-import torch
-
-
-def small(kind='fully_observable', n=12, size=16, demos=6, seed=5):
-    return generate_dataset(kind, n, seed, params_with(size), DemoParams(per_scene=demos))
-
-
-def transform_points(points, k, n):
-    """Apply symmetry k of grid_symmetry to (x, y) points of an n x n grid, by hand."""
-    x, y = points[:, 0].copy(), points[:, 1].copy()
-    if k >= 4:                       # flip the columns: x -> n - x
-        x = n - x
-    for _ in range(k % 4):           # one quarter turn: cell (r, c) -> (n - 1 - c, r)
-        x, y = y, n - x
-    return np.stack([x, y], axis=1)
-
-
-def test_the_8_symmetries_transform_targets_as_the_paths_turn():
-    data = small(n=3)
-    n = data.occupancy.shape[1]
-    rng = np.random.default_rng(2)
-    costs = np.where(np.isfinite(data.true_cost), rng.uniform(1, 5, data.true_cost.shape), np.inf)
-    starts = data.demo_points[data.demo_offsets[:-1]]
-    goals = data.demo_points[data.demo_offsets[1:] - 1]
-    plans = plan_many(costs, starts, goals, map_index=data.demo_scene)
-    args = (data.demo_points, data.demo_offsets, plans.points, plans.offsets, data.demo_scene)
-    targets, mask = regression_targets(costs, *args, 0.1, 0.05, True)
-    seen = set()
-    for k in range(N_SYMMETRIES):
-        turned = grid_symmetry(torch.from_numpy(costs), k).numpy()
-        t_k, m_k = regression_targets(
-            np.ascontiguousarray(turned), transform_points(data.demo_points, k, n),
-            data.demo_offsets, transform_points(plans.points, k, n), plans.offsets,
-            data.demo_scene, 0.1, 0.05, True)
-        np.testing.assert_allclose(t_k, grid_symmetry(torch.from_numpy(targets), k).numpy(),
-                                   atol=1e-5)
-        np.testing.assert_array_equal(m_k, grid_symmetry(torch.from_numpy(mask), k).numpy())
-        seen.add(turned.tobytes())
-    assert len(seen) == 8            # eight different transforms of a generic map
-    with pytest.raises(ValueError):
-        grid_symmetry(torch.zeros(2, 2), 8)
-
-
-def numpy_symmetry(a, k):
-    """Symmetry k by numpy alone: flip the columns when k >= 4, then k % 4 quarter turns."""
-    return np.rot90(a[..., ::-1] if k >= 4 else a, k % 4, axes=(-2, -1))
-
-
-@pytest.mark.parametrize('shape, layout', [
-    ((9, 3, 6, 6), torch.channels_last),        # the trainer's inputs on CPU
-    ((9, 1, 6, 6), torch.channels_last),
-    ((9, 3, 6, 6), torch.contiguous_format),    # its inputs on CUDA: the long way round
-    ((9, 6, 6), torch.contiguous_format),       # targets, masks
-    ((9, 6, 6), 'transposed'),                  # not dense in a layout: the long way round
-])
-def test_a_batch_gathered_turned_is_numpys_turn_of_the_indexed_batch(shape, layout):
-    rng = np.random.default_rng(4)
-    values = rng.normal(size=shape).astype(np.float32)
-    t = torch.from_numpy(values)
-    if layout == 'transposed':
-        values = values.swapaxes(-1, -2)
-        t, layout = t.transpose(-1, -2), torch.contiguous_format
-    else:
-        t = t.contiguous(memory_format=layout)
-    masks = torch.from_numpy(rng.random((9, 6, 6)) < 0.5)
-    idx = torch.from_numpy(rng.permutation(9)[:5])
-    cells = symmetry_cells(6)
-    for k in range(N_SYMMETRIES):
-        batch, mask = turned_batch((t, masks), idx, k, cells)
-        np.testing.assert_array_equal(batch.numpy(), numpy_symmetry(values[idx.numpy()], k))
-        np.testing.assert_array_equal(mask.numpy(), numpy_symmetry(masks.numpy()[idx.numpy()], k))
-        assert batch.is_contiguous(memory_format=layout) and mask.is_contiguous()
-    with pytest.raises(ValueError):
-        turned_batch((t,), idx, 8, cells)
-
-
-def test_a_rectangular_batch_is_gathered_as_it_is_and_refuses_a_turn():
-    t = torch.arange(4 * 3 * 5, dtype=torch.float32).view(4, 3, 5)
-    idx = torch.tensor([2, 0])
-    np.testing.assert_array_equal(turned_batch((t,), idx, 0)[0].numpy(), t.numpy()[[2, 0]])
-    with pytest.raises(ValueError):
-        turned_batch((t,), idx, 1)
 
 
 @pytest.mark.parametrize('kind', ['fully_observable', 'lidar'])
 def test_no_plan_on_a_learned_cost_enters_an_occupied_cell(kind):
-    data = small(kind, n=16, seed=9)
+    data = small_dataset(n=16, seed=9, kind=kind)
     trainer = LearchTrainer(data, TrainConfig(model='conv_only', width=8, inner_steps=2,
                                               batch_scenes=4, seed=3))
     costs, plans = trainer.loss_augmented_plans()
@@ -120,8 +37,8 @@ def test_no_plan_on_a_learned_cost_enters_an_occupied_cell(kind):
     assert np.isfinite(everywhere.loss_augmented_plans()[0]).all()
 
 
-def test_the_scaled_loss_is_blind_to_the_cost_scale_and_the_paper_loss_is_not():
-    data = small(n=6)
+def test_the_scaled_loss_ignores_cost_scale_unlike_the_papers_loss():
+    data = small_dataset(n=6, seed=5)
     margins = MarginLoss.of(data, 1.0, 2.0)
     rng = np.random.default_rng(4)
     costs = rng.uniform(0.5, 3.0, data.true_cost.shape)
@@ -134,7 +51,7 @@ def test_the_scaled_loss_is_blind_to_the_cost_scale_and_the_paper_loss_is_not():
 
 
 def test_reference_rows_are_what_a_direct_computation_gives():
-    data = small(n=8)
+    data = small_dataset(n=8, seed=5)
     margins = MarginLoss.of(data, 1.0, 2.0)
     true = evaluate(reference_costs('true', data), margins, data, 0.05)
     # The demonstrations are the planner's own paths on the truth.
@@ -165,7 +82,7 @@ def test_the_untied_rank_ceiling_is_the_best_any_untied_order_scores():
     assert untied_rank_ceiling(truth) < 1.0
     assert untied_rank_ceiling(np.arange(7.0)) == pytest.approx(1.0)
     # A true cost with a tied far field: every way of breaking its ties scores the same.
-    data = small(n=4)
+    data = small_dataset(n=4, seed=5)
     for t in data.true_cost:
         free = t[np.isfinite(t)].astype(np.float64)
         ceiling = untied_rank_ceiling(free)
@@ -177,7 +94,7 @@ def test_the_untied_rank_ceiling_is_the_best_any_untied_order_scores():
 
 
 def test_the_sensor_reference_is_the_chomp_formula_on_the_seen_obstacles():
-    data = small('lidar', n=4, size=24)
+    data = small_dataset(n=4, size=24, seed=5, kind='lidar')
     sensor = reference_costs('sensor', data)
     p = CostParams()
     for s in range(data.n_scenes):
@@ -238,3 +155,30 @@ def test_the_edge_excess_compares_edge_and_inner_cells_beside_obstacles():
     inside = np.zeros((1, 12, 12), dtype=np.int8)
     inside[0, 5:7, 5:7] = OCCUPIED
     assert np.isnan(edge_excess(np.ones((1, 12, 12)), np.ones((1, 12, 12)), inside))
+
+
+def test_path_distances_equal_a_dense_numpy_computation():
+    """The compiled distances against numpy's: the paths resampled, every pair of points."""
+    rng = np.random.default_rng(5)
+
+    def dense(path):
+        seg = np.hypot(*np.diff(path, axis=0).T)
+        along = np.concatenate([[0.0], np.cumsum(seg)])
+        t = np.linspace(0.0, along[-1], max(int(np.ceil(along[-1] / 0.25)) + 1, 2))
+        return np.stack([np.interp(t, along, path[:, 0]), np.interp(t, along, path[:, 1])], 1)
+
+    for _ in range(200):
+        a = rng.uniform(0, 32, (int(rng.integers(2, 30)), 2))
+        b = rng.uniform(0, 32, (int(rng.integers(2, 30)), 2))
+        pa, pb = dense(a), dense(b)
+        d = np.hypot(pa[:, None, 0] - pb[None, :, 0], pa[:, None, 1] - pb[None, :, 1])
+        mean, hausdorff = path_distances(a, b)
+        assert mean == pytest.approx(0.5 * (d.min(1).mean() + d.min(0).mean()), rel=1e-12)
+        assert hausdorff == pytest.approx(max(d.min(1).max(), d.min(0).max()), rel=1e-12)
+    # A point 3 cells beside the middle of a segment 8 long: Hausdorff 5 (to the ends);
+    # the segment's mean distance to it (1/8) integral sqrt(9 + u^2), u in [-4, 4].
+    mean, hausdorff = path_distances(np.array([[3.0, 4.0]]), np.array([[0.0, 0.0], [0.0, 8.0]]))
+    assert hausdorff == pytest.approx(5.0)
+    assert mean == pytest.approx(0.5 * (3.0 + (20.0 + 4.5 * math.log(9.0)) / 8.0), abs=0.03)
+    with pytest.raises(ValueError, match='at least one point'):
+        path_distances(np.empty((0, 2)), np.array([[0.0, 0.0], [1.0, 1.0]]))

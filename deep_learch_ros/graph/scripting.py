@@ -14,8 +14,8 @@ import subprocess
 
 from diagnostic_msgs.msg import DiagnosticArray
 
-from .diagnostics import status_values
 from ..install_paths import program
+from ..ros.diagnostics import status_values
 
 
 def rss_mb(pid: int, children: bool = True) -> float:

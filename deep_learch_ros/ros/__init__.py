@@ -1,0 +1,1 @@
+"""What the nodes share: message conversions, QoS profiles, parameters, diagnostics, spinning."""

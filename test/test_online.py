@@ -1,0 +1,12 @@
+"""The learner's stream of scenes: the stable split of scenes into training and validation."""
+
+from deep_learch_ros.learning.online import stable_split
+import numpy as np
+
+
+def test_stable_split_keeps_scenes_where_they_were():
+    keys = np.arange(10 ** 9, 10 ** 9 + 200) * 997
+    train, val = stable_split(keys, 0.2)
+    assert 20 < len(val) < 60 and len(train) + len(val) == 200
+    train2, val2 = stable_split(keys[:150], 0.2)
+    assert set(keys[val2]) == set(keys[val]) & set(keys[:150])
