@@ -83,8 +83,12 @@ def stable_split(scene_keys, fraction: float):
     score = ((keys * np.uint64(2654435761)) % np.uint64(1 << 32)) / float(1 << 32)
     val = np.flatnonzero(score < fraction)
     train = np.flatnonzero(score >= fraction)
+    # Two scenes or more: neither side empty, or the learner would never train (or
+    # never validate) on a few scenes whose stamps all hash to one side.
     if len(val) == 0 and len(train) > 1:
         val, train = train[:1], train[1:]
+    elif len(train) == 0 and len(val) > 1:
+        train, val = val[:1], val[1:]
     return train, val
 
 
