@@ -85,8 +85,8 @@ def main(argv=None):
             times = {name: [] for name in versions}
             order = list(versions.items())
             for cost, start, goal in cases:
-                # Who goes first alternates: the second of a pair measured up to 1.2x
-                # slower than the first whichever tree it was.
+                # Who goes first alternates: the second of a pair runs slower than
+                # the first, whichever tree it is.
                 order.reverse()
                 for name, module in order:
                     t0 = time.perf_counter()

@@ -351,8 +351,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--baseline', choices=['single_step'], help='also train the K=1 baseline')
     p.add_argument('--device', default='auto', help='auto (CUDA when present), cpu or cuda')
     p.add_argument('--compile', action='store_true',
-                   help="torch.compile the projection's steps (1.5x faster on CPU; a C++ "
-                   'compiler and about 10 to 30 s a run to compile)')
+                   help="torch.compile the projection's steps (faster on CPU; needs a C++ "
+                   'compiler and time to compile each run)')
     p.add_argument('--jobs', type=int, default=1,
                    help='runs trained at once, each in a process of its own with its share '
                    'of the cores, the most steps first (default 1: one after the other)')

@@ -17,9 +17,9 @@ def limit_threads(threads: int) -> None:
     """
     Compute with ``threads`` threads in torch and in numba's parallel loops alike.
 
-    Both run on one OpenMP runtime here (numba's ``omp`` layer). Setting torch's count
-    alone did not hold: the learner's training process, set to 1 thread, computed with
-    2 from its first iteration (its plans and projection) on; set with numba's, it keeps 1.
+    Both run on one OpenMP runtime (numba's ``omp`` layer), so torch's count set alone
+    does not hold: a process set to 1 thread so computes with more once numba's
+    parallel loops have run. Set together, it keeps 1.
     """
     import numba
     import torch

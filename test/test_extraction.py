@@ -41,9 +41,8 @@ def test_extracted_path_is_valid_and_matches_the_search_value():
         assert result.cost == pytest.approx(path_cost(cost, path), rel=1e-12)
         ratios.append(result.cost / result.value)
     # The search's linear interpolation can promise a value that no path along
-    # the values achieves on rough maps: measured over 2,000 such plans (before
-    # and after closed corners alike), 3% cost more than 1.005 times the value,
-    # 1.035 at most, median 0.997.
+    # the values achieves on rough maps: over 2,000 such plans, 3% cost more than
+    # 1.005 times the value, 1.035 at most, median 0.997.
     ratios = np.array(ratios)
     assert ratios.max() < 1.05
     assert (ratios > 1.005).sum() <= 4

@@ -43,9 +43,8 @@ def test_uniform_cost_is_euclidean_and_beats_8_connected(degrees):
 def test_never_worse_than_8_connected_dijkstra_and_same_reachability():
     # The search values never exceed Dijkstra's; the extracted path follows the
     # interpolated values, which on rough maps (costs 1..10, a quarter walls) it
-    # cannot always achieve: measured over 1,154 plans, 11 paths were worse than
-    # Dijkstra's, by 0.29% at most (the landed planner before closed corners:
-    # 12 of 1,199, 0.86% at most).
+    # cannot always achieve: over 1,154 plans, 11 paths were worse than
+    # Dijkstra's, by 0.29% at most.
     rng = np.random.default_rng(7)
     ratios = []
     for trial in range(12):

@@ -471,7 +471,7 @@ def test_the_training_process_ends_with_a_learner_killed_mid_iteration(tmp_path)
                                   capture_output=True, text=True).stdout.split()
         assert len(children) == 1, children
         # train_threads 1 holds past the first iteration: with torch's count set alone the
-        # trainer computed with 2 threads from then on (15x slower beside a busy core).
+        # trainer would compute with 2 threads from then on (threads.limit_threads).
         assert status.get('/learner', 'train_threads') == 1
         trainer = int(children[0])
         os.kill(learner.pid, signal.SIGKILL)

@@ -43,9 +43,8 @@ EXPERT = ['-r', '__node:=expert', '-r', 'get_plan:=expert/get_plan', '-r', 'plan
 #: The learner's buffer in the demo: the newest scenes, at most this many (a bounded
 #: iteration: scenes keep arriving, and beside training runs 6 iterations once saw 230).
 DEMO_MAX_SCENES = 120
-#: ... and the scenes its last iteration trains on, at least (they arrive at 2 a second).
-#: Six iterations alone saw 38 to 48 scenes in four runs here, and the held-out ratio
-#: followed: 1.052 and 1.062 on 39 and 38, 1.012 and 1.002 on 48.
+#: ... and the scenes its last iteration trains on, at least (they arrive at 2 a second):
+#: the held-out ratio follows the scene count, which six iterations alone leave to chance.
 DEMO_MIN_SCENES = 50
 NODES = [('world_publisher', 'world_publisher', []), ('expert', 'planner', EXPERT),
          ('demonstrator', 'demonstrator', ['-p', 'min_subscribers:=2']),

@@ -40,9 +40,8 @@ def turned_batch(tensors, idx: torch.Tensor, k: int, cells: torch.Tensor = None)
     The tensors share one grid. Each ``t`` [N, S, S] contiguous or [N, C, S, S]
     channels-last is read as rows of its S * S cells (a cell's C values lie together
     in channels-last), so one index, ``idx[b] * S * S + cells[k]``, gathers every
-    tensor's batch already turned, in one copy (indexing, turning and laying out
-    copied each three times: the projection's inputs, targets and mask took 0.52 to
-    0.62 ms a step that way and 0.41 to 0.48 so, beside a 14 ms step). Any other
+    tensor's batch already turned, in one copy (not three: indexing, turning and
+    laying out each copy). Any other
     ``t`` is indexed, turned and made contiguous; a rectangular grid takes ``k`` 0
     only. ``idx`` [B] int64; ``cells``, :func:`symmetry_cells` of S on the tensors'
     device (made here if not given).

@@ -3,7 +3,7 @@ The settings of a Deep-LEARCH run (:class:`TrainConfig`) and the networks' choic
 
 Free of torch, so that a command line or a node that only reads or checks the settings
 (``deep-learch plan --help`` builds every subcommand's flags from them) does not pay
-torch's import, about 2 s here.
+for torch's import.
 """
 
 from dataclasses import dataclass, field, fields

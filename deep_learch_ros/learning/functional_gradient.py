@@ -14,7 +14,7 @@ prices a known obstacle; :func:`occupied_targets` adds the cells that need it.
 
 The loss-augmented plans (:func:`plan_loss_augmented`) are made on one map per
 demonstration, ``max(c - l_d, floor)``: D maps where the scenes have N (20 times
-as many on the data sets here). Planned here, the margin maps l_d are made once and
+as many on the synthetic data sets). Planned locally, the margin maps l_d are made once and
 kept (:class:`MarginLoss`); planned on Ray, the tasks get the N cost maps and the
 paths, and make the maps of their own demonstrations, so that nothing of size
 D x H x W is made in the driver or sent.
@@ -107,8 +107,8 @@ def margin_table(shape, scale: float, sigma: float) -> np.ndarray:
 
     Up to :func:`squared_distances`' ``(H + W)^2`` where a map has no feature. Each
     entry is the same ufuncs on the same float64 value as on a map, so looking a
-    map's distances up in it gives its margins bit for bit: at 128x128 42 us a map
-    against 155 evaluated (one gather against six passes), the table itself 0.63 ms.
+    map's distances up in it gives its margins bit for bit, one gather against six
+    passes a map.
     """
     h, w = shape
     return margin_values(np.arange((h + w) ** 2 + 1), scale, sigma)

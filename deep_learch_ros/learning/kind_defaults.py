@@ -4,14 +4,12 @@ The package's training defaults that depend on the data set's kind.
 Four ``conv_only`` layers (a 9x9 field) hold the true cost's reach round an
 obstacle (4.8 cells on 32x32) and keep the far field flat: the fully observable
 set's default. Lidar's unknown cells hide obstacles that the shape of the seen
-ones round them hints at: six layers (13x13) learn better there on the quality
-benchmark's 3 seeds (README, "Depth by data set": true-cost ratio 1.045 against
-1.054, success 0.886 against 0.862). The moving object's heading term reaches 11
-cells ahead, beyond either field: four layers and the heading branch
-(``heading_reach`` 32, which reaches that far ahead of the heading pixels and
-nowhere else) rank 0.802 against six layers' 0.726, the cost ahead above the cost
-behind in 92% of scenes (README, "Learned-cost quality"). Kept free of torch so the
-launch file can read it.
+ones round them hints at: six layers (13x13) learn better there. The moving
+object's heading term reaches 11 cells ahead, beyond either field: four layers and
+the heading branch (``heading_reach`` 32, which reaches that far ahead of the
+heading pixels and nowhere else). The figures behind each choice:
+docs/learning_quality.md, "Depth by data set". Kept free of torch so the launch
+file can read it.
 """
 
 #: Settings that differ from :class:`.trainer.TrainConfig`'s defaults, by data set kind.

@@ -160,8 +160,8 @@ def correlate_fft(x: torch.Tensor, kernel: torch.Tensor) -> torch.Tensor:
 
     ``out[b, c, i, j] = sum_{a, d} kernel[c, a, d] x[b, c, i + a - R, j + d - R]``,
     zeros outside the map: what ``F.conv2d(x, kernel[:, None], padding=R, groups=C)``
-    gives, by FFT (a 33x33 kernel on 16x16 maps, batch 32, 8 channels: forward and
-    backward 26 times faster than that convolution here).
+    gives, by FFT: for kernels as large as the heading branch's, far faster than that
+    convolution.
     """
     height, width = x.shape[-2:]
     reach = (kernel.shape[-1] - 1) // 2
@@ -228,7 +228,7 @@ class HeadingReach(nn.Module):
     Without it, four ``conv_only`` layers see 4 cells past the heading pixels and price
     the cells beyond as the far field; wider fields (more layers, dilations, ungated
     long-range branches) untie the far field and lose more rank than they gain
-    (README, "Learned-cost quality").
+    (docs/learning_quality.md).
     """
 
     CONE_SPREAD = 0.4
@@ -254,8 +254,8 @@ class HeadingReach(nn.Module):
 
         The two have the same values. The one added to the log-cost has the leaky
         gradient; the one the L1 pull acts on has the ReLU's own, so that the pull stops
-        at 0 instead of driving the cells at 0 further down (with the leaky gradient,
-        lambda 0.003 ran the training away: docs/results/quality/screens/README.md).
+        at 0 instead of driving the cells at 0 further down (with the leaky gradient the
+        training ran away: docs/learning_quality.md).
         """
         heading = x[:, self.heading_channel:self.heading_channel + 1]
         near = F.max_pool2d(heading, 5, stride=1, padding=2)

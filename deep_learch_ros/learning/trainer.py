@@ -80,7 +80,7 @@ class LearchTrainer:
         # plan_many, or one of its signature (a RayPlanner): every plan of the run
         self.planner = planner
         # The projection's loss, forward and backward; compiled (lazily, on its first
-        # call): 1.5 to 1.7x a step on CPU (docs/results/scale.md), seconds to compile.
+        # call): faster a step on CPU (docs/speed.md), seconds to compile.
         self.regression_loss = (torch.compile(masked_regression_loss, dynamic=False)
                                 if compile_projection else masked_regression_loss)
         self.memory_format = memory_format_for(self.device)
@@ -177,8 +177,7 @@ class LearchTrainer:
         Return Adam's parameter groups: ``params``, the heading branch's apart if there is one.
 
         The branch steps at ``heading_lr_scale`` times the learning rate: at the full
-        rate its training ran away after 12 to 17 LEARCH iterations on the moving-object
-        set (docs/results/quality/heading_branch/).
+        rate its training ran away on the moving-object set (docs/learning_quality.md).
         """
         if self.net.heading is None:
             return params
@@ -224,7 +223,7 @@ class LearchTrainer:
         symmetry where the configuration augments; a draw with no cell of D
         (``has_cells`` [n] bool) is no step and draws no symmetry. All drawn
         before the steps, in the order the steps would draw them: the same
-        batches, each drawn in 10 us here and in 0.14 ms between a step's passes.
+        batches, drawn outside the steps' passes, whose caches they would cool.
         """
         batches = []
         for _ in range(self.config.inner_steps):

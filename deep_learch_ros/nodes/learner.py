@@ -164,7 +164,7 @@ class LearnerNode(LifecycleNode):
             **int_range(0, 1024), **ro))
         declare(self, 'compile_projection', False, ParameterDescriptor(
             description="torch.compile the projection's steps in the training process "
-                        '(1.5x a step on CPU; needs a C++ compiler, 10 to 30 s to compile)',
+                        '(faster on CPU; needs a C++ compiler, and time to compile)',
             **ro))
         declare(self, 'ray_address', '', ParameterDescriptor(
             description="plan on a Ray cluster: 'auto', 'local' or HOST:PORT (empty: this "

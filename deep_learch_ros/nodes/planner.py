@@ -234,7 +234,7 @@ class PlannerNode(LifecycleNode):
         response.plan = make_path(grid_to_metres(msg.info, result.path), frame,
                                   msg.info.map_load_time, pool=self._per_thread.pool)
         self.counts['answered'] += 1
-        if self._plan_pub.get_subscription_count() > 0:   # serializing it costs ~0.5 ms
+        if self._plan_pub.get_subscription_count() > 0:   # serializing it is not free
             self._plan_pub.publish(response.plan)
         return response
 
@@ -243,9 +243,9 @@ def planner_executor(node: PlannerNode):
     """
     Return the executor the ``executor`` parameter names (None: the SingleThreadedExecutor).
 
-    'events' by default: a GetPlan request then costs the process 14% less CPU and the
-    round trip 8% less (docs/results/ros_graph.md); an rclpy without the
-    EventsExecutor gets the SingleThreadedExecutor.
+    'events' by default: a GetPlan request then costs the process less CPU and the
+    round trip less time (docs/ros_graph.md); an rclpy without the EventsExecutor
+    gets the SingleThreadedExecutor.
     """
     return events_executor() if node.get_parameter('executor').value == 'events' else None
 

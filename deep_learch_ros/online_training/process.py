@@ -72,7 +72,7 @@ def trainer_main(conn, config_dict: dict, device: str, checkpoint: str, threads:
     from ..learning.online import OnlineLearch, Trained
     from ..learning.trainer import TrainConfig
     # Not every core by default: the graph's other nodes need one, and OpenMP's threads
-    # wait on each other when one of them has no core (an iteration 15x slower).
+    # wait on each other when one of them has no core (an iteration then crawls).
     limit_threads(threads if threads > 0 else spare_cores())
     learning = OnlineLearch(TrainConfig.from_dict(config_dict), device, checkpoint,
                             compile_projection=compile_projection, ray_address=ray_address)

@@ -56,9 +56,8 @@ def _count_not_positive(flat):
     """
     Count the entries of ``flat`` [N] that are not above 0 (NaN among them).
 
-    One pass with no temporary: numpy's ``(arr > 0).all()`` wrote a bool array as
-    large as the maps, whose first touch cost 0.22 s on 16,000 maps of 64x64
-    (the batch benchmark's), against 0.06 s for a second call.
+    One pass with no temporary: numpy's ``(arr > 0).all()`` writes a bool array as
+    large as the maps, whose pages a large batch faults in anew at every call.
     """
     bad = 0
     for i in range(flat.shape[0]):

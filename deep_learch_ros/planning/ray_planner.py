@@ -42,7 +42,7 @@ from .field_dstar import plan_validated, validate_problems
 from .results import BatchPlan, concatenate_plans
 
 #: Map cells (problems x cells a map) a Ray task should plan at least: about a second of
-#: one core (64 ns a cell at 128x128 here), against a task's own 2 to 6 ms on this machine.
+#: one core, long against a task's own latency of a few milliseconds (docs/speed.md).
 TASK_CELLS = 16_000_000
 
 #: Tasks a CPU of the cluster in flight at once: the maps of the rest wait in the driver.
@@ -84,8 +84,8 @@ def connect(address: str = 'auto', num_cpus: int = None):
     check_address(address)
     if _is_loopback(address):
         os.environ.setdefault('RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER', '0')
-        # Ray runs its workers at nice 15: beside other work they starve (25x slower
-        # here beside two training runs); a local planner runs at the driver's priority.
+        # Ray runs its workers at nice 15: beside other work (training runs) they
+        # starve; a local planner runs at the driver's priority.
         os.environ.setdefault('RAY_worker_niceness', '0')
     os.environ.setdefault('RAY_USAGE_STATS_ENABLED', '0')
     import ray
@@ -176,13 +176,10 @@ class RayPlanner:
         Return the problems a task for a batch of ``total`` on maps of ``cells`` cells.
 
         The batch is cut into between one and four tasks a CPU of the cluster, as
-        many as give each task :data:`TASK_CELLS` map cells or more to plan (about a
-        second; on this 2-core machine a task's own cost, from the end of one to the
-        start of the next on a worker, is 2 to 6 ms, and 1,600 plans of 128x128 in 6
-        to 8 tasks ran at 0.95 to 0.96 of the local batch, in 2 at 0.98), rounded up
-        to a whole number a CPU (3 tasks on 2 CPUs left one to run alone: 200 plans of
-        256x256 at 0.71 of the local batch), and cut evenly. ``chunk``, where given,
-        is used instead.
+        many as give each task :data:`TASK_CELLS` map cells or more to plan (a task's
+        own latency is then small beside its work), rounded up to a whole number a
+        CPU (3 tasks on 2 CPUs would leave one to run alone at the end), and cut
+        evenly. ``chunk``, where given, is used instead.
         """
         if self.chunk:
             return self.chunk
@@ -219,7 +216,7 @@ class RayPlanner:
         """
         ranges = map_ranges([chunk[0] for chunk in chunks], len(maps))
         everything = self._put(maps) if ranges is None else None
-        # A cluster has a CPU at least: asking it (0.45 ms) pays only for more chunks.
+        # A cluster has a CPU at least: asking it (a round trip) pays only for more chunks.
         window = IN_FLIGHT_PER_CPU * (self.cpus() if len(chunks) > IN_FLIGHT_PER_CPU else 1)
         in_flight, parts = collections.deque(), []
         for k, (index, *rest) in enumerate(chunks):

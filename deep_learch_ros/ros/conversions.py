@@ -126,8 +126,8 @@ def make_path(points_m: np.ndarray, frame_id: str, stamp: Time, pool: list = Non
     """
     Return a nav_msgs/Path through points [n, 2] in metres, poses facing along it.
 
-    ``pool``: PoseStamped objects to fill instead of making new ones (most of the
-    cost: about 6 us a pose), grown as needed. The Path built from it before is
+    ``pool``: PoseStamped objects to fill instead of making new ones (making them is
+    most of the cost), grown as needed. The Path built from it before is
     overwritten, so pass one only where that Path is already serialised: a
     service reply is, once the callback that built it has returned.
     """

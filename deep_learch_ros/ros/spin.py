@@ -31,8 +31,8 @@ from rclpy.signals import SignalHandlerOptions
 POLL_S = 0.2
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 #: Seconds from the stop signal to the end of the process, at most: a teardown still
-#: running then is cut short (once in 20 `ros2 launch` Ctrl-Cs here, a world publisher's
-#: hung in the middle layer until launch's SIGKILL 10 s later). Inside launch's 5 s.
+#: running then is cut short (rarely, a node's teardown hangs in rmw until launch's
+#: SIGKILL). Inside launch's 5 s.
 TEARDOWN_S = 1.5
 
 
@@ -77,8 +77,8 @@ def events_executor():
     Return rclpy's EventsExecutor (C++, ``rclpy.experimental``), or None where this rclpy lacks it.
 
     It waits and dispatches in C++ instead of rebuilding a wait set in Python at
-    every spin: the planner's GetPlan requests cost its process 14% less CPU
-    (docs/results/ros_graph.md).
+    every spin: the planner's GetPlan requests cost its process less CPU
+    (docs/ros_graph.md).
     """
     try:
         from rclpy.experimental import EventsExecutor
@@ -94,8 +94,8 @@ def run_node(make_node, args=None, before_destroy=None, fatal=(ValueError,),
 
     A node spins ``make_executor(node)`` if given and not None (the planner's
     ``executor`` parameter), else a SingleThreadedExecutor: rclpy's
-    MultiThreadedExecutor took 1,450 serialized Paths a second where it took 4,700
-    (measured, one subscription), and no callback here blocks. ``before_destroy(node)`` runs
+    MultiThreadedExecutor takes in messages at a fraction of its rate, and no callback
+    here blocks. ``before_destroy(node)`` runs
     before the node is destroyed (the learner checkpoints there). An exception
     of a ``fatal`` type while creating the node (a bad setting or file), or rclpy's
     refusal of a parameter value (out of its range, of the wrong type), ends the
@@ -146,8 +146,7 @@ def spin_until(executor, predicate, timeout_sec: float, poll_s: float = 0.05) ->
     ``Executor.spin_until_future_complete``, from a script that calls a service many
     times on one executor: in this rclpy (Jazzy) every spin of that method adds a done
     callback to the future, each becomes a task that wakes the executor once, and the
-    wake-ups pile up from call to call (ros2/rclpy#1702). Measured here: 509 spins per
-    GetPlan call over 300 calls, an empty call's round trip 4.6 ms (0.57 ms this way).
+    wake-ups pile up from call to call (ros2/rclpy#1702), and each round trip grows.
     """
     deadline = time.monotonic() + timeout_sec
     while not predicate():
