@@ -47,8 +47,25 @@ test: setup
 	$(PY) -m pytest -q -m alone test; second=$$?; \
 	exit $$(( first || second ))
 
+# The maintained benchmarks at a quick size (minutes, not hours), reports in
+# bench/results/; bench/README.md gives each one's full size. planner_ab.py (two trees)
+# and launch_ctrlc.sh (a colcon workspace) take arguments and are left out.
+BENCH_OUT ?= bench/results
 bench: setup
-	$(PY) bench/planner.py
+	$(PY) bench/planner.py --repeats 5 --batch 2000 --out $(BENCH_OUT)/planner.json
+	$(PY) bench/generate.py --scenes 40 --demos 10 --sizes 32 --out $(BENCH_OUT)/generate.json
+	$(PY) bench/learch_iteration.py --scenes 100 --repeats 1 --out $(BENCH_OUT)/learch_iteration.json
+	$(PY) bench/projection_step.py --steps 10 --repeats 3 --no-compile --out $(BENCH_OUT)/projection_step.json
+	$(PY) bench/scale.py --plans 100 --repeats 3 --out $(BENCH_OUT)/scale.json
+	$(PY) bench/learning_quality.py --kinds fully_observable --scenes 100 --iterations 3 \
+	    --seeds 0 --out $(BENCH_OUT)/learning_quality.json
+	$(PY) bench/quality_table.py fully_observable $(BENCH_OUT)/learning_quality.json
+	SEEDS=0 KS=100 SCENES=100 ITERATIONS=3 COMPILE=0 bench/reproduce_figure1.sh $(BENCH_OUT)/figure1
+	$(PY) bench/figure_bands.py $(BENCH_OUT)/figure1/fully_observable/package --iterations 3 \
+	    --png $(BENCH_OUT)/figure1/bands.png
+	$(PY) bench/figure_references.py $(BENCH_OUT)/figure1 fully_observable --seeds 0
+	$(PY) bench/ros_graph.py --requests 100 --demos 1000 --out $(BENCH_OUT)/ros_graph.json
+	$(PY) bench/load.py --requests 20 --demos 1000 --stream-seconds 10 --out $(BENCH_OUT)/load.json
 
 clean:
 	rm -rf $(VENV) build install log results *.egg-info

@@ -12,9 +12,22 @@ def default_out(name: str) -> str:
     return os.path.join(os.path.dirname(os.path.abspath(__file__)), 'results', f'{name}.json')
 
 
+def cpu_model() -> str:
+    """Return the CPU's model name as the kernel reports it (the platform's where it cannot)."""
+    try:
+        with open('/proc/cpuinfo') as f:
+            for line in f:
+                if line.startswith('model name'):
+                    return line.split(':', 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
 def write_report(path: str, report: dict) -> None:
     """Write ``report`` with the machine's description as JSON to ``path``; say so."""
-    report = {**report, 'machine': platform.platform(), 'cpus': os.cpu_count()}
+    report = {**report, 'machine': platform.platform(), 'cpu_model': cpu_model(),
+              'cpus': os.cpu_count()}
     os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
     with open(path, 'w') as f:
         json.dump(report, f, indent=2)

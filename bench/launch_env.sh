@@ -1,4 +1,4 @@
-# Sourced by the bench/launch_*.sh scripts: WORKSPACE [VENV] as their arguments.
+# Sourced by bench/launch_ctrlc.sh: WORKSPACE [VENV] as its arguments.
 # Sets ws (the colcon workspace), sources the ROS 2 tooling and the workspace, keeps
 # discovery on this machine, and defines launch_graph LOG: `ros2 launch` of the shipped
 # graph in the background (its pid in $!), output to LOG.

@@ -5,7 +5,7 @@ Usage: python bench/learch_iteration.py [--scenes 800] [--demos 20] [--inner-ste
                                         [--repeats 3] [--profile]
                                         [--out bench/results/learch_iteration.json]
 
-800 scenes with a 0.2 validation split give the issue's 640 training scenes x 20
+800 scenes with a 0.2 validation split give 640 training scenes x 20
 demonstrations at 32x32. Each repeat times one iteration split into: the forward pass
 and loss-augmented planning (12,800 Field D* plans, all cores), the functional-gradient
 targets, the K Adam steps of the projection, and the held-out evaluation (not part of the
@@ -65,7 +65,7 @@ def main(argv=None):
               'projection_seconds_median': statistics.median(r['projection_seconds']
                                                              for r in rows),
               'eval_seconds_median': statistics.median(r['eval_seconds'] for r in rows)}
-    print(f'median iteration {report["iteration_seconds_median"]:.2f} s (goal: under 15 s)')
+    print(f'median iteration {report["iteration_seconds_median"]:.2f} s (target: under 15 s)')
     if args.profile:
         profiler = cProfile.Profile()
         profiler.enable()

@@ -1,15 +1,15 @@
 """
-Learning quality: train a configuration on each data set and print the goal table.
+Learning quality: train a configuration on each data set and print its table.
 
 Usage: python bench/learning_quality.py [--kinds fully_observable,lidar,moving_object]
            [--scenes 800] [--iterations 30] [--seeds 0,1,2] [--set key=value ...] [--compile]
            [--out bench/results/learning_quality.json]
 
 For each data set and seed: a fresh data set of ``--scenes`` scenes (seed s), the
-trainer's seeded 0.2 validation split held out (800 scenes: the issue's 640
-training scenes), ``--iterations`` LEARCH iterations of the package's defaults
-for the kind (:meth:`TrainConfig.for_kind`: six layers on lidar and moving object)
-with the ``--set`` overrides. Reported on the held-out scenes,
+trainer's seeded 0.2 validation split held out (800 scenes: 640 training
+scenes), ``--iterations`` LEARCH iterations of the package's defaults for the
+kind (:meth:`TrainConfig.for_kind`: six layers on lidar, the heading branch on
+moving object) with the ``--set`` overrides. Reported on the held-out scenes,
 beside reference rows measured on the same scenes: the true cost (the ceiling),
 a constant cost with the occupied cells lethal (no learning, the floor), on
 the lidar set the true cost's formula on the seen obstacles (``sensor``), and

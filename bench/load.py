@@ -1,7 +1,8 @@
 """Load figures of the node graph: GetPlan from 8 clients, a demonstration burst, 50 Hz scenes.
 
-Usage: python bench/load.py [--clients 8] [--requests 200] [--demos 10000]
-                            [--stream-seconds 60] [--out bench/results/load.json]
+Usage: python bench/load.py [--clients 8] [--requests 200] [--demos 10000] [--scenes 40]
+                            [--stream-seconds 60] [--stream-kept 500] [--parts ...]
+                            [--out bench/results/load.json]
 
 Every node runs as a process from its console script, over real DDS (loopback, a domain
 of its own); this script is the clients, the publisher and the observer.
@@ -9,13 +10,13 @@ of its own); this script is the clients, the publisher and the observer.
 1. GetPlan on a 128x128 map from ``--clients`` clients, ``--requests`` each: (a) each
    client keeps one request outstanding (as a navigation client does), (b) all of them
    sent at once. Every answer is checked against the core planner; p50/p99 latency.
-2. ``--demos`` demonstrations published as fast as a publisher can, for 40 scenes, to a
-   learner with the default caps (200 per scene): kept + dropped = sent, the learner's
-   memory (with its training process) before, after and at its peak, and whether it
+2. ``--demos`` demonstrations published as fast as a publisher can, for ``--scenes``
+   scenes, to a learner with the default caps (200 per scene): kept + dropped = sent, the
+   learner's memory (with its training process) before, after and at its peak, and whether it
    trained on.
 3. 64x64 scenes at 50 Hz for ``--stream-seconds`` into world publisher, expert planner,
-   demonstrator (2 demonstrations a scene) and learner (``max_scenes`` 500): memory of
-   each process every 5 s, after the buffers filled.
+   demonstrator (2 demonstrations a scene) and learner (``max_scenes`` ``--stream-kept``):
+   memory of each process every 5 s, after the buffers filled.
 """
 
 import argparse
@@ -35,7 +36,8 @@ from deep_learch_ros.graph.scripting import NodeProcesses, rss_mb, StatusCache  
 from deep_learch_ros.planning import plan, PlanningError  # noqa: E402
 from deep_learch_ros.ros.conversions import (cost_to_values, make_grid, make_path,  # noqa
                                              make_pose, metres_to_grid, values_to_cost)
-from deep_learch_ros.ros.qos import DEMONSTRATIONS, LATCHED, SERVICE_QUEUE  # noqa: E402
+from deep_learch_ros.ros.qos import (DEMONSTRATIONS, EVERY_SCENE, LATCHED,  # noqa: E402
+                                     SERVICE_QUEUE)
 from deep_learch_ros.ros.spin import spin_until  # noqa: E402
 from nav_msgs.msg import OccupancyGrid, Path  # noqa: E402
 from nav_msgs.srv import GetPlan  # noqa: E402
@@ -147,22 +149,22 @@ def get_plan_load(procs, spin, n_clients, n_requests) -> dict:
     return report
 
 
-def demo_burst(procs, spin, n_demos) -> dict:
+def demo_burst(procs, spin, n_demos, n_scenes=40) -> dict:
     """Publish a burst of demonstrations to a learner with the default caps."""
-    learner = procs.start('learner', 'learner', 'min_scenes:=20')
+    learner = procs.start('learner', 'learner', f'min_scenes:={min(20, n_scenes)}')
     probe = spin.node('burst_probe')
     status = StatusCache(probe)
-    occ = probe.create_publisher(OccupancyGrid, 'occupancy', LATCHED)
+    occ = probe.create_publisher(OccupancyGrid, 'occupancy', EVERY_SCENE)
     demos = probe.create_publisher(Path, 'demonstrations', DEMONSTRATIONS)
     assert spin.until(lambda: demos.get_subscription_count() > 0
                       and status.get('/learner', 'scenes') == 0, 90), 'no learner'
     from deep_learch_ros.worlds import generate_dataset
     from deep_learch_ros.worlds.generate import params_with
-    data = generate_dataset('fully_observable', 40, 0, params_with(32))
+    data = generate_dataset('fully_observable', n_scenes, 0, params_with(32))
     stamps = [Time(seconds=10 + k).to_msg() for k in range(data.n_scenes)]
-    for k, stamp in enumerate(stamps):
+    for k, stamp in enumerate(stamps):      # the scene QoS keeps every one for it
         occ.publish(make_grid(data.occupancy[k], 0.1, (0.0, 0.0), 'map', stamp))
-        assert spin.until(lambda: status.get('/learner', 'scenes') == k + 1, 20)
+    assert spin.until(lambda: status.get('/learner', 'scenes') == data.n_scenes, 60)
     # 40 scenes x 250: more than the 200 kept per scene.
     rng = np.random.default_rng(1)
     msgs = [make_path(0.1 * data.demo(d), 'map', stamps[data.demo_scene[d]])
@@ -198,7 +200,7 @@ def demo_burst(procs, spin, n_demos) -> dict:
             'rss_after_mb': after, 'trained_on': trained_on, 'exit_code': code}
 
 
-def scene_stream(procs, spin, seconds) -> dict:
+def scene_stream(procs, spin, seconds, kept=500) -> dict:
     """50 Hz of 64x64 scenes through the graph; memory of each process every 5 s."""
     pids = {
         'world_publisher': procs.start('world_publisher', 'world_publisher', 'rate:=50.0',
@@ -206,11 +208,11 @@ def scene_stream(procs, spin, seconds) -> dict:
         'expert_planner': procs.start('planner', 'planner', 'cost_topic:=/true_cost',
                                       args=('-r', '__ns:=/expert')).pid,
         'demonstrator': procs.start('demonstrator', 'demonstrator', 'demos_per_scene:=2').pid,
-        'learner': procs.start('learner', 'learner', 'max_scenes:=500',
+        'learner': procs.start('learner', 'learner', f'max_scenes:={kept}',
                                'min_scenes:=100000').pid}
     probe = spin.node('stream_probe')
     status = StatusCache(probe)
-    assert spin.until(lambda: status.get('/learner', 'scenes_kept') >= 500, 120), 'no fill'
+    assert spin.until(lambda: status.get('/learner', 'scenes_kept') >= kept, 120), 'no fill'
     samples = []
     t0 = time.monotonic()
     while time.monotonic() - t0 < seconds:
@@ -228,7 +230,11 @@ def main(argv=None):
     parser.add_argument('--clients', type=int, default=8)
     parser.add_argument('--requests', type=int, default=200)
     parser.add_argument('--demos', type=int, default=10000)
+    parser.add_argument('--scenes', type=int, default=40,
+                        help="scenes of the burst's learner (its demonstrations are theirs)")
     parser.add_argument('--stream-seconds', type=float, default=60.0)
+    parser.add_argument('--stream-kept', type=int, default=500,
+                        help="the stream's learner's max_scenes: the stream fills it first")
     parser.add_argument('--parts', default='get_plan,demo_burst,scene_stream')
     parser.add_argument('--out', default=default_out('load'))
     args = parser.parse_args(argv)
@@ -237,9 +243,10 @@ def main(argv=None):
     try:
         for name, run in (('get_plan', lambda p, s: get_plan_load(p, s, args.clients,
                                                                   args.requests)),
-                          ('demo_burst', lambda p, s: demo_burst(p, s, args.demos)),
-                          ('scene_stream', lambda p, s: scene_stream(p, s,
-                                                                     args.stream_seconds))):
+                          ('demo_burst', lambda p, s: demo_burst(p, s, args.demos,
+                                                                 args.scenes)),
+                          ('scene_stream', lambda p, s: scene_stream(p, s, args.stream_seconds,
+                                                                     args.stream_kept))):
             if name not in args.parts.split(','):
                 continue
             procs = NodeProcesses(dict(os.environ), tempfile.mkdtemp(prefix=f'load_{name}_'))

@@ -1,7 +1,8 @@
 """
 Field D* against scipy's 8-connected Dijkstra, and batched planning throughput.
 
-Usage: python bench/planner.py [--repeats 15] [--batch 16000] [--out bench/results/planner.json]
+Usage: python bench/planner.py [--repeats 15] [--batch 16000] [--sizes 64,128,256]
+                              [--out bench/results/planner.json]
 
 On the same random maps (costs uniform in 1..10, corner (0, 0) to the opposite
 corner) it times, one core each: Field D* (search + extraction + exact path
@@ -105,6 +106,8 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--repeats', type=int, default=15)
     parser.add_argument('--batch', type=int, default=16000)
+    parser.add_argument('--sizes', default='64,128,256',
+                        help='map sides of the one-core comparison, comma-separated')
     parser.add_argument('--seed', type=int, default=0)
     parser.add_argument('--out', default=default_out('planner'))
     args = parser.parse_args(argv)
@@ -118,7 +121,7 @@ def main(argv=None):
 
     rows = []
     numba.set_num_threads(1)
-    for size in (64, 128, 256):
+    for size in [int(v) for v in args.sizes.split(',')]:
         cost = rng.uniform(1.0, 10.0, (size, size))
         goal = (size, size)
         # As a planner that plans again keeps its workspace (the planner node keeps one a

@@ -13,8 +13,10 @@
 #   WIDTH     channels per layer (default: the settings' own)
 #   JOBS      runs trained at once, each in its own process (default 1); 2 uses both
 #             cores of this machine with one thread a run (`deep-learch train --jobs`)
-#   COMPILE   1 (default): `--compile` (torch.compile the projection, 1.5x on CPU); 0: eager
+#   COMPILE   1 (default): `--compile` (torch.compile the projection); 0: eager
 #   TRAIN_ARGS  extra `deep-learch train` flags
+#   SCENES, DEMOS, SIZE, ITERATIONS  the data set and the run (default 800, 20, 32, 30;
+#             smaller for a quick check of the script)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=${1:-results/figure1}
@@ -23,6 +25,10 @@ DATASET=${DATASET:-fully_observable}
 SETTINGS=${SETTINGS:-package}
 SEEDS=${SEEDS:-0}
 KS=${KS:-100,500,1000,2000,4000}
+SCENES=${SCENES:-800}
+DEMOS=${DEMOS:-20}
+SIZE=${SIZE:-32}
+ITERATIONS=${ITERATIONS:-30}
 EXTRA=()
 if [ "$SETTINGS" = paper ]; then EXTRA+=(--paper-settings); fi
 if [ -n "${WIDTH:-}" ]; then EXTRA+=(--width "$WIDTH"); fi
@@ -32,12 +38,12 @@ for SEED in $SEEDS; do
   mkdir -p "$DIR"
   DATA="$OUT/$DATASET/data_seed$SEED.npz"
   if [ ! -f "$DATA" ]; then
-    "$BIN" generate --dataset "$DATASET" --scenes 800 --demos 20 --size 32 --seed "$SEED" \
-        --out "$DATA"
+    "$BIN" generate --dataset "$DATASET" --scenes "$SCENES" --demos "$DEMOS" --size "$SIZE" \
+        --seed "$SEED" --out "$DATA"
   fi
   RESUME=()
   if ls "$DIR"/*/checkpoint.pt >/dev/null 2>&1; then RESUME=(--resume); fi
   # shellcheck disable=SC2086
-  "$BIN" train --data "$DATA" --inner-steps "$KS" --iterations 30 --baseline single_step \
+  "$BIN" train --data "$DATA" --inner-steps "$KS" --iterations "$ITERATIONS" --baseline single_step \
       --seed "$SEED" --out "$DIR" --jobs "${JOBS:-1}" "${EXTRA[@]}" "${RESUME[@]}" ${TRAIN_ARGS:-}
 done

@@ -1,7 +1,8 @@
 """ROS graph figures: GetPlan round trips, demonstration ingestion, learned-map latency.
 
-Usage: python bench/ros_graph.py [--requests 300] [--demos 10000] [--get-plan-only N]
-                                 [--executors N] [--out bench/results/ros_graph.json]
+Usage: python bench/ros_graph.py [--requests 300] [--demos 10000] [--scenes 40]
+                                 [--latencies 3] [--get-plan-only N] [--executors N]
+                                 [--out bench/results/ros_graph.json]
 
 The planner and the learner run as they do for users: separate processes started from
 the console scripts, over real DDS (loopback, a domain of their own); this script is
@@ -23,6 +24,7 @@ the round trip's p50 and p99 and the planner process's CPU time a request.
 """
 
 import argparse
+import collections
 import os
 import signal
 import statistics
@@ -42,7 +44,7 @@ from deep_learch_ros.install_paths import program  # noqa: E402
 from deep_learch_ros.planning import plan, Workspace  # noqa: E402
 from deep_learch_ros.ros.conversions import (cost_to_values, make_grid, make_pose,  # noqa: E402
                                              metres_to_grid, values_to_cost)
-from deep_learch_ros.ros.qos import DEMONSTRATIONS, LATCHED  # noqa: E402
+from deep_learch_ros.ros.qos import DEMONSTRATIONS, EVERY_SCENE, LATCHED  # noqa: E402
 from deep_learch_ros.ros.spin import spin_until  # noqa: E402
 from deep_learch_ros.worlds import generate_dataset  # noqa: E402
 from deep_learch_ros.worlds.generate import params_with  # noqa: E402
@@ -206,9 +208,9 @@ def _burst(node, value, pub, msgs, n, timeout=180):
     return value('received') - before, sent_s, time.perf_counter() - t0
 
 
-def learner_figures(n_demos: int, log) -> dict:
+def learner_figures(n_demos: int, log, n_scenes: int = 40, n_latencies: int = 3) -> dict:
     """Return ingestion rates idle and while training, and learned-map latency."""
-    data = generate_dataset('fully_observable', 40, 0, params_with(32))
+    data = generate_dataset('fully_observable', n_scenes, 0, params_with(32))
     tmp = tempfile.mkdtemp(prefix='bench_learner_')
     learner = _start('learner', 'width:=16', 'inner_steps:=100', 'min_scenes:=1000',
                      f'max_pending:={n_demos}', f'max_demos_per_scene:={n_demos}',
@@ -219,19 +221,23 @@ def learner_figures(n_demos: int, log) -> dict:
 
         def value(key):
             return status.get('/learner', key, 0.0)
-        occ_pub = node.create_publisher(OccupancyGrid, 'occupancy', LATCHED)
+        occ_pub = node.create_publisher(OccupancyGrid, 'occupancy', EVERY_SCENE)
         demo_pub = node.create_publisher(Path, 'demonstrations', DEMONSTRATIONS)
         arrivals = []
         node.create_subscription(OccupancyGrid, 'learned_costmap',
                                  lambda m: arrivals.append(time.time()), LATCHED)
         assert _spin_until(node, lambda: demo_pub.get_subscription_count() > 0, 60)
-        stamps = []
-        for k in range(data.n_scenes):
-            stamps.append(Time(seconds=10 + k).to_msg())
-            occ_pub.publish(make_grid(data.occupancy[k], 0.1, (0.0, 0.0), 'map', stamps[-1]))
-            _spin_until(node, lambda: value('scenes') > k, 5)
+        stamps = [Time(seconds=10 + k).to_msg() for k in range(data.n_scenes)]
+        for k, stamp in enumerate(stamps):      # the scene QoS keeps every one for it
+            occ_pub.publish(make_grid(data.occupancy[k], 0.1, (0.0, 0.0), 'map', stamp))
+        assert _spin_until(node, lambda: value('scenes') >= data.n_scenes, 60), 'scenes lost'
+
         msgs = []
-        for d in range(data.n_demos):          # the data set's demonstrations, in metres
+        # The data set's demonstrations, in metres, the scenes' first ones first: a short
+        # burst still covers the scenes the second learner waits for (min_scenes).
+        seen_in_scene = collections.Counter()
+        rank = [seen_in_scene.update([s]) or seen_in_scene[s] for s in data.demo_scene]
+        for d in np.lexsort((data.demo_scene, rank)):
             msg = Path()
             msg.header.frame_id = 'map'
             msg.header.stamp = stamps[data.demo_scene[d]]
@@ -240,7 +246,8 @@ def learner_figures(n_demos: int, log) -> dict:
         # (a) idle: min_scenes is out of reach, so it never trains on these.
         idle = _burst(node, value, demo_pub, msgs, n_demos)
         _stop(learner)                 # checkpoint path set: its journal keeps the input
-        learner = _start('learner', 'width:=16', 'inner_steps:=100', 'min_scenes:=20',
+        learner = _start('learner', 'width:=16', 'inner_steps:=100',
+                         f'min_scenes:={min(20, data.n_scenes)}',
                          f'max_pending:={n_demos}', f'max_demos_per_scene:={2 * n_demos}',
                          f'checkpoint:={tmp}/learner.pt', log=log)
         assert _spin_until(node, lambda: value('iteration') >= 1, 300), 'never trained'
@@ -248,7 +255,7 @@ def learner_figures(n_demos: int, log) -> dict:
         training_during = status.get('/learner', 'state', '') == 'training'
         latencies, seen = [], value('iteration')
         deadline = time.monotonic() + 300
-        while len(latencies) < 3 and time.monotonic() < deadline:
+        while len(latencies) < n_latencies and time.monotonic() < deadline:
             rclpy.spin_once(node, timeout_sec=0.01)
             finished = value('iteration_finished_unix')
             if value('iteration') > seen and arrivals and arrivals[-1] >= finished:
@@ -269,6 +276,10 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--requests', type=int, default=300)
     parser.add_argument('--demos', type=int, default=10000)
+    parser.add_argument('--scenes', type=int, default=40,
+                        help='scenes the learner is sent (its demonstrations are theirs)')
+    parser.add_argument('--latencies', type=int, default=3,
+                        help='iterations whose learned map latency is measured')
     parser.add_argument('--get-plan-only', type=int, default=0, metavar='N',
                         help='time only GetPlan, N rounds of --requests against one '
                         'planner process each (the first warms it), and print each')
@@ -292,17 +303,17 @@ def main(argv=None):
             plans = get_plan_round_trips(args.requests, log)
             rounds.append(plans)
             print(f'GetPlan 128x128: p50 {plans["p50_ms"]:.2f} ms, p99 {plans["p99_ms"]:.2f} '
-                  f'ms over {plans["requests"]} requests ({plans["failed"]} failed; goal: p50 '
+                  f'ms over {plans["requests"]} requests ({plans["failed"]} failed; target: p50 '
                   f'under 5 ms); the core planner alone: p50 {plans["core_plan_p50_ms"]:.2f} ms',
                   flush=True)
         if not args.get_plan_only and not args.executors:
-            learner = learner_figures(args.demos, log)
+            learner = learner_figures(args.demos, log, args.scenes, args.latencies)
             for name in ('idle', 'training'):
                 r = learner[name]
                 print(f'learner {name}: {r["received"]} of {learner["demonstrations_sent"]} '
                       f'demonstrations in {r["ingest_seconds"]:.2f} s = '
                       f'{r["per_second"]:.0f}/s (published in {r["publish_seconds"]:.2f} s)')
-            print(f'trained meanwhile: {learner["trained_meanwhile"]} (goal: 2,000/s, '
+            print(f'trained meanwhile: {learner["trained_meanwhile"]} (target: 2,000/s, '
                   'none lost)')
             print(f'end of iteration to learned_costmap at a subscriber: '
                   f'{", ".join(f"{v:.1f}" for v in learner["learned_map_latency_ms"])} ms')

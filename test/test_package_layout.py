@@ -13,15 +13,22 @@ ROOT = Path(__file__).resolve().parents[1]
 COLCON = Path(sys.executable).parent / 'colcon'
 
 
-@pytest.mark.skipif(not COLCON.exists(), reason='colcon is not installed in this environment')
-def test_colcon_build_lays_out_an_ament_python_package(tmp_path):
-    src = tmp_path / 'src' / 'deep_learch_ros'
-    shutil.copytree(ROOT, src, ignore=shutil.ignore_patterns(
+@pytest.fixture(scope='module')
+def workspace(tmp_path_factory):
+    """Return a colcon workspace with this package built in it, as on a ROS install."""
+    if not COLCON.exists():
+        pytest.skip('colcon is not installed in this environment')
+    ws = tmp_path_factory.mktemp('ws')
+    shutil.copytree(ROOT, ws / 'src' / 'deep_learch_ros', ignore=shutil.ignore_patterns(
         '.venv', '.git', 'build', 'install', 'log', 'results', '__pycache__', '*.egg-info'))
-    proc = subprocess.run([str(COLCON), 'build', '--base-paths', 'src'], cwd=tmp_path,
+    proc = subprocess.run([str(COLCON), 'build', '--base-paths', 'src'], cwd=ws,
                           capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stdout + proc.stderr
-    prefix = tmp_path / 'install' / 'deep_learch_ros'
+    return ws
+
+
+def test_colcon_build_lays_out_an_ament_python_package(workspace):
+    prefix = workspace / 'install' / 'deep_learch_ros'
     assert (prefix / 'share/ament_index/resource_index/packages/deep_learch_ros').is_file()
     assert (prefix / 'share/deep_learch_ros/package.xml').is_file()
     for executable in ('deep-learch', 'deep-learch-graph', 'world_publisher', 'planner',
@@ -77,21 +84,58 @@ def test_the_graph_runner_refuses_an_empty_learner_buffer_before_starting_anythi
         '--min-scenes must be from 0 to --max-scenes')
 
 
-def test_every_bench_script_imports():
-    """The benchmarks are not in the suite's runs; each must at least import (its names exist)."""
-    bench = ROOT / 'bench'
-    scripts = sorted(p.stem for p in bench.glob('*.py'))
-    assert 'planner' in scripts and 'projection_step' in scripts
-    check = ('import importlib, sys\n'
-             f'sys.path.insert(0, {str(bench)!r})\n'
-             'failed = []\n'
-             f'for name in {scripts!r}:\n'
-             '    try:\n'
-             '        importlib.import_module(name)\n'
-             '    except Exception as exc:\n'
-             '        failed.append(f"{name}: {exc!r}")\n'
-             'print("\\n".join(failed) or "all imported")\n')
-    proc = subprocess.run([sys.executable, '-c', check], capture_output=True, text=True,
-                          timeout=300, cwd=bench)
-    assert proc.returncode == 0, proc.stderr
-    assert proc.stdout.strip().splitlines()[-1] == 'all imported', proc.stdout
+@pytest.mark.skipif(not (Path(sys.executable).parent / 'ros2').exists(),
+                    reason='needs the ROS 2 command line tooling (ros2 launch)')
+def test_ctrl_c_bench_launches_the_graph_and_every_process_ends_cleanly(workspace):
+    # bench/launch_ctrlc.sh, once: ros2 launch from the workspace, Ctrl-C after 4 s.
+    from ros_helpers import next_domain_id
+    env = {**os.environ, 'N': '1', 'WAIT': '4', 'ROS_DOMAIN_ID': str(next_domain_id())}
+    proc = subprocess.run([str(ROOT / 'bench' / 'launch_ctrlc.sh'), str(workspace),
+                           str(Path(sys.executable).parents[1])],
+                          capture_output=True, text=True, timeout=120, env=env)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    line = proc.stdout.strip().splitlines()[-1]
+    assert line.startswith('run 1: launch rc 0,') and ' 5 clean, 0 died' in line, line
+
+
+def _imports(path: Path) -> set:
+    """Return the modules a file imports (absolute names; relative ones resolved)."""
+    import ast
+    package = '.'.join(path.relative_to(ROOT).with_suffix('').parts[:-1])
+    found = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            found.update(a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            base = package.split('.')[:len(package.split('.')) - node.level + 1] \
+                if node.level else []
+            found.add('.'.join(base + ([node.module] if node.module else [])))
+    return found
+
+
+def test_the_core_imports_no_ros_and_the_layers_point_one_way():
+    ros_layer = ('deep_learch_ros.nodes', 'deep_learch_ros.ros', 'deep_learch_ros.graph',
+                 'deep_learch_ros.online_training')
+    below = {'planning': ('deep_learch_ros.worlds', 'deep_learch_ros.learning'),
+             'worlds': ('deep_learch_ros.learning',), 'learning': ()}
+    for layer, forbidden in below.items():
+        for path in (ROOT / 'deep_learch_ros' / layer).rglob('*.py'):
+            for name in _imports(path):
+                assert not name.startswith(('rclpy', 'launch')) and '_msgs' not in name \
+                    and '_srvs' not in name, (path, name)
+                assert not name.startswith(ros_layer + forbidden), (path, name)
+
+
+def test_every_module_of_the_package_reads_in_one_sitting():
+    long = {str(p.relative_to(ROOT)): n for p in (ROOT / 'deep_learch_ros').rglob('*.py')
+            if (n := len(p.read_text().splitlines())) > 500}
+    assert not long, long
+
+
+def test_test_names_say_what_they_check_in_under_a_dozen_words():
+    import re
+    names = [m for p in (ROOT / 'test').glob('test_*.py')
+             for m in re.findall(r'^def test_(\w+)', p.read_text(), re.M)]
+    assert len(names) > 100
+    wordy = [n for n in names if len(n.split('_')) >= 12]
+    assert not wordy, wordy
