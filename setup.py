@@ -26,10 +26,10 @@ setup(
     entry_points={
         'console_scripts': [
             'deep-learch = deep_learch_ros.cli:main',
-            'world_publisher = deep_learch_ros.nodes.world_publisher:main',
-            'planner = deep_learch_ros.nodes.planner:main',
-            'demonstrator = deep_learch_ros.nodes.demonstrator:main',
-            'learner = deep_learch_ros.nodes.learner:main',
+            'world_publisher = deep_learch_ros.nodes:run_world_publisher',
+            'planner = deep_learch_ros.nodes:run_planner',
+            'demonstrator = deep_learch_ros.nodes:run_demonstrator',
+            'learner = deep_learch_ros.nodes:run_learner',
             'deep-learch-graph = deep_learch_ros.graph.runner:main',
         ],
     },

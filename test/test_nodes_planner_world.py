@@ -236,6 +236,21 @@ def test_node_processes_talk_over_dds_and_exit_cleanly(sig, repeats, executor):
     assert codes == [0, 0, 0, 0], [p.stdout.read().decode()[-2000:] for p in procs]
 
 
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
+def test_a_stop_signal_during_a_nodes_imports_ends_it_with_0(sig):
+    # 0.3 s in, every node is still importing (the learner torch): no traceback, status 0.
+    env = ros_env()
+    procs = [subprocess.Popen([program(name)], env=env, start_new_session=True,
+                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+             for name in ('world_publisher', 'planner', 'demonstrator', 'learner')]
+    time.sleep(0.3)
+    for proc in procs:
+        proc.send_signal(sig)
+    outputs = [proc.communicate(timeout=30)[0].decode() for proc in procs]
+    assert [proc.returncode for proc in procs] == [0, 0, 0, 0], outputs
+    assert not any('Traceback' in out for out in outputs), outputs
+
+
 PROBE = """
 import sys, time
 import rclpy
