@@ -7,6 +7,7 @@ console scripts: a bad value on the command line ends the process with status 2 
 one line naming the parameter.
 """
 
+from pathlib import Path
 import subprocess
 
 from deep_learch_ros.install_paths import program
@@ -181,3 +182,35 @@ def test_a_whole_number_for_a_double_parameter_is_that_double(name, text, value)
             WorldPublisher(context=g.context, cli_args=['--ros-args', '-p', f'{name}:=abc'])
         finally:
             g.close()
+
+
+def _readme_tables() -> dict:
+    """Return {node: {parameter: (default as written, set at run time)}} from the README."""
+    import re
+    text = (Path(__file__).resolve().parents[1] / 'README.md').read_text()
+    tables = {}
+    for name in NODES:
+        section = re.search(rf'^### `{name}`.*?(?=^##)', text, re.S | re.M).group(0)
+        rows = {}
+        for line in section.splitlines():
+            cells = [c.strip() for c in line.strip().strip('|').split('|')]
+            if len(cells) != 3 or cells[1] not in ('yes', 'no'):
+                continue
+            for param, default in re.findall(r'`(\w+)` = ([^,]*)', cells[0]):
+                rows[param] = (default.strip(), cells[1] == 'yes')
+        tables[name] = rows
+    return tables
+
+
+def test_the_readme_tables_list_every_parameter_as_declared(graph):
+    tables = _readme_tables()
+    for node, name in zip(graph.nodes[1:], NODES):
+        declared = {p for p in node._parameters
+                    if p not in ('use_sim_time', 'start_type_description_service')}
+        assert set(tables[name]) == declared, (name, set(tables[name]) ^ declared)
+        for param, (default, at_run_time) in tables[name].items():
+            value = node.get_parameter(param).value
+            if name in ('planner', 'learner') and param == 'autostart':
+                value = True                    # the code's default; the fixture's may differ
+            assert default == ("''" if value == '' else str(value)), (name, param, default)
+            assert at_run_time == (not node.describe_parameter(param).read_only), (name, param)
